@@ -8,7 +8,6 @@ otherwise (nothing downloads at test time).
 
 from __future__ import annotations
 
-import importlib.util
 import os
 from pathlib import Path
 
@@ -19,17 +18,13 @@ import pytest
 
 from rt.perception.letterbox import Letterbox, write_tensor
 from rt.perception.models import model_path
-from tests.conftest import shared_path
+from tests.conftest import load_module, shared_path
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _exporter():
-    spec = importlib.util.spec_from_file_location("nanodet_export", ROOT / "tools" / "export" / "nanodet.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_module(ROOT / "tools" / "export" / "nanodet.py", "nanodet_export")
 
 
 @pytest.mark.slow

@@ -2,19 +2,16 @@
 
 from __future__ import annotations
 
-import importlib.util
 import tomllib
 from pathlib import Path
+
+from tests.conftest import load_module
 
 ROOT = Path(__file__).resolve().parents[1]
 
 
 def _tool():
-    spec = importlib.util.spec_from_file_location("export_models", ROOT / "tools" / "export_models.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_module(ROOT / "tools" / "export_models.py", "export_models")
 
 
 def test_every_exporter_module_is_found() -> None:

@@ -47,7 +47,7 @@ HEADER = """\
 # [models.NAME.source]
 # registry = "pypi | npm"; package = "..."; version = "..."; file = "<path inside the package>"; sha256 = "<hex of that file>"
 # [models.NAME.converter]
-# name = "tflite2onnx | tf2onnx | ..."; version = "..."; opset = N
+# name = "tflite2onnx | tf2onnx | ..."; version = "..."; opset = N; rewrites = ["<exact graph rewrites applied after conversion>"]
 """
 
 

@@ -5,7 +5,10 @@ Source: the ``mediapipe==0.10.21`` wheel on PyPI (Apache-2.0), files
 ``mediapipe/modules/hand_landmark/hand_landmark_full.tflite``. Both are
 converted with ``tf2onnx`` (``python -m tf2onnx.convert --tflite``, opset 17;
 ``tflite2onnx`` 0.4.1 fails on the palm detector, tf2onnx converts both). The
-converted models keep the TFLite NHWC float input layout.
+converted models keep the TFLite NHWC float input layout. After conversion every
+per-channel PRelu is rewritten exactly as Relu + two 1x1 depthwise convolutions
+(``tools/export/_graph_rewrites.py``), which onnxruntime keeps in its blocked NCHWc
+layout: the palm detector runs about 30 % faster on 2 cores, outputs unchanged to ~1e-6.
 
 This runs in a converter environment, never in the runtime one: it needs
 ``pip``, ``tf2onnx`` and ``tensorflow-cpu`` (for tf2onnx and for checking the
@@ -30,6 +33,9 @@ import tempfile
 import zipfile
 from pathlib import Path
 from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _graph_rewrites import REWRITE_NAME, canonical_names, rewrite_prelu  # noqa: E402
 
 PACKAGE = "mediapipe"
 VERSION = "0.10.21"
@@ -150,13 +156,18 @@ def check_against_tflite(tflite: Path, onnx_path: Path, seed: int = 0) -> float:
     return worst
 
 
-def _normalise(path: Path, doc: str) -> None:
-    """Replace the temp-dir path tf2onnx writes into the graph doc string (byte-reproducible files)."""
+def _normalise(path: Path, doc: str) -> list[str]:
+    """Replace the temp-dir path tf2onnx writes into the graph doc string (byte-reproducible
+    files) and apply the graph rewrites; returns the names of the rewrites applied."""
     import onnx  # noqa: PLC0415
 
     model = onnx.load(str(path))
     model.graph.doc_string = doc
+    rewrites = [REWRITE_NAME] if rewrite_prelu(model) else []
+    graph = model.graph
+    canonical_names(graph, keep={t.name for t in graph.input} | {t.name for t in graph.output})
     onnx.save(model, str(path))
+    return rewrites
 
 
 def export(out_dir: str | Path) -> list[dict[str, Any]]:
@@ -179,7 +190,7 @@ def export(out_dir: str | Path) -> list[dict[str, Any]]:
                      "--output", str(target), "--opset", str(OPSET)],
                     f"tf2onnx on {spec['member']}",
                 )
-                _normalise(target, f"converted with tf2onnx from {PACKAGE}=={VERSION}:{spec['member']}")
+                rewrites = _normalise(target, f"converted with tf2onnx from {PACKAGE}=={VERSION}:{spec['member']}")
                 err = check_against_tflite(tflite, target)
                 if err > 1e-4:
                     raise RuntimeError(f"{target}: differs from the TFLite interpreter by {err:.2e} (relative)")
@@ -205,6 +216,7 @@ def export(out_dir: str | Path) -> list[dict[str, Any]]:
                             "version": version,
                             "opset": OPSET,
                             "max_rel_error_vs_tflite": float(f"{err:.3g}"),
+                            "rewrites": rewrites,
                         },
                     }
                 )
