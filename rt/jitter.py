@@ -1,15 +1,17 @@
 """Jitter hygiene where the OS allows it; each measure optional and its outcome reported.
 
-- ``gc_freeze``: after start-up, ``gc.freeze()`` moves every live object out of the
-  collector's view and automatic collection is disabled; the loop then collects the young
-  generation in idle slack (``IdleCollector``), never inside a budgeted stage. A full
-  collection runs at most every ``full_every_s`` and only with enough slack.
+- ``gc_freeze``: after start-up (models loaded, kernels compiled, threads started),
+  ``gc.freeze()`` moves every live object out of the collector's view and automatic
+  collection is disabled; the loop then collects the young generations in idle slack
+  (``IdleCollector``), never inside a budgeted stage, and the full collection runs between
+  trials, when no deadline is running.
 - ``cpu_affinity``: ``os.sched_setaffinity(0, cpus)`` pins the process.
 - ``sched_fifo``: ``os.sched_setscheduler(0, SCHED_FIFO, priority)`` for the calling (loop)
   thread; needs CAP_SYS_NICE / root, otherwise reported as not permitted.
 
-``apply_jitter_settings(loop_cfg)`` returns {"gc_freeze", "cpu_affinity", "sched_fifo"} each
-a short string ("applied ...", "off", "not permitted: ...", "failed: ...").
+``apply_jitter_settings(loop_cfg, gc_freeze=True)`` returns {"gc_freeze", "cpu_affinity",
+"sched_fifo"} each a short string ("applied ...", "off", "not permitted: ...", "failed:
+...", "later: ..." when the caller freezes after start-up with ``apply_gc_freeze``).
 """
 
 from __future__ import annotations
@@ -60,45 +62,50 @@ def apply_sched_fifo(enabled: bool, priority: int) -> str:
     return f"applied SCHED_FIFO priority {priority} (loop thread)"
 
 
-def apply_jitter_settings(loop_cfg: Any) -> dict[str, str]:
-    """Apply the [loop] jitter settings in the calling (loop) thread; report each outcome."""
+def apply_jitter_settings(loop_cfg: Any, gc_freeze: bool = True) -> dict[str, str]:
+    """Apply the [loop] jitter settings in the calling (loop) thread; report each outcome.
+    ``gc_freeze=False``: leave the freeze to the caller (after its start-up)."""
+    enabled = bool(getattr(loop_cfg, "gc_freeze", False))
     return {
         "cpu_affinity": apply_cpu_affinity(list(getattr(loop_cfg, "cpu_affinity", []))),
         "sched_fifo": apply_sched_fifo(bool(getattr(loop_cfg, "sched_fifo", False)), int(getattr(loop_cfg, "sched_priority", 10))),
-        "gc_freeze": apply_gc_freeze(bool(getattr(loop_cfg, "gc_freeze", False))),
+        "gc_freeze": apply_gc_freeze(enabled) if gc_freeze or not enabled else "later: after start-up",
     }
 
 
 class IdleCollector:
     """Collect garbage in the loop's idle slack (only when automatic GC is off).
 
-    ``young_min_slack_ns``: collect generation 0 only with at least this much slack;
-    ``full_every_s`` / ``full_min_slack_ns``: a generation-2 collection at most this often and
-    only with this much slack. Records the longest collection.
+    In slack: generation 0 with at least ``young_min_slack_ns``; generations 0-1 at most every
+    ``mid_every_s`` with at least ``mid_min_slack_ns``. ``between_trials()``: a full
+    collection, outside any deadline. Records the longest collection of each kind
+    (``max_collect_ms`` is the longest one inside the loop's slack).
     """
 
     def __init__(
         self,
         young_min_slack_ns: int = 3_000_000,
-        full_every_s: float = 10.0,
-        full_min_slack_ns: int = 15_000_000,
+        mid_every_s: float = 1.0,
+        mid_min_slack_ns: int = 8_000_000,
     ) -> None:
         self.young_min_slack_ns = int(young_min_slack_ns)
-        self.full_every_ns = int(full_every_s * 1e9)
-        self.full_min_slack_ns = int(full_min_slack_ns)
+        self.mid_every_ns = int(mid_every_s * 1e9)
+        self.mid_min_slack_ns = int(mid_min_slack_ns)
         self.young = 0
+        self.mid = 0
         self.full = 0
         self.max_ns = 0
-        self._last_full = time.monotonic_ns()
+        self.max_full_ns = 0
+        self._last_mid = time.monotonic_ns()
 
     def __call__(self, slack_ns: int) -> None:
         if gc.isenabled() or slack_ns < self.young_min_slack_ns:
             return
         t = time.monotonic_ns()
-        if slack_ns >= self.full_min_slack_ns and t - self._last_full >= self.full_every_ns:
-            gc.collect(2)
-            self._last_full = time.monotonic_ns()
-            self.full += 1
+        if slack_ns >= self.mid_min_slack_ns and t - self._last_mid >= self.mid_every_ns:
+            gc.collect(1)
+            self._last_mid = time.monotonic_ns()
+            self.mid += 1
         elif gc.get_count()[0] > 0:
             gc.collect(0)
             self.young += 1
@@ -106,5 +113,15 @@ class IdleCollector:
             return
         self.max_ns = max(self.max_ns, time.monotonic_ns() - t)
 
+    def between_trials(self) -> None:
+        """A full collection while no deadline runs (between trials)."""
+        if gc.isenabled():
+            return
+        t = time.monotonic_ns()
+        gc.collect(2)
+        self.full += 1
+        self.max_full_ns = max(self.max_full_ns, time.monotonic_ns() - t)
+
     def summary(self) -> dict:
-        return {"young_collections": self.young, "full_collections": self.full, "max_collect_ms": round(self.max_ns * 1e-6, 3)}
+        return {"young_collections": self.young, "mid_collections": self.mid, "full_collections": self.full,
+                "max_collect_ms": round(self.max_ns * 1e-6, 3), "max_full_ms": round(self.max_full_ns * 1e-6, 3)}

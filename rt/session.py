@@ -19,7 +19,6 @@ from __future__ import annotations
 import math
 import os
 import signal
-import subprocess
 import sys
 import tempfile
 import threading
@@ -39,7 +38,13 @@ from rt.events import EventLog
 from rt.frame_ring import FrameRing
 from rt.hand_io import HandCommand, HandFeedback, HandIO, boottime_s
 from rt.intent.base import SceneObject
-from rt.jitter import IdleCollector, apply_jitter_settings, apply_sched_fifo, release_gc_freeze
+from rt.jitter import (
+    IdleCollector,
+    apply_gc_freeze,
+    apply_jitter_settings,
+    apply_sched_fifo,
+    release_gc_freeze,
+)
 from rt.loop import FixedRateLoop, Stage, StallInjector, percentiles
 from rt.service import Notifier
 from rt.workers import CameraGrabber, DetectorWorker
@@ -288,6 +293,7 @@ class Pipeline:
         self._commit_frame_ns: int | None = None
         self._grasp_rows: list[int] = []
         self._hold_ns: int | None = None
+        self._grasp_pending = False  # grasp_done seen, success not judged yet (world busy)
         self.detector_frames_seen = 0
         self._intent_objects = 0
 
@@ -295,10 +301,10 @@ class Pipeline:
     def warm_up(self) -> float:
         """Run every per-frame kernel once before the loop (numba JIT compile / cache load,
         ONNX warm-up) so none of it lands in a budgeted stage; returns the seconds it took."""
-        from rt.warmup import start_background_warmup
+        from rt.warmup import start_background_warmup, wait_for
 
         t = time.perf_counter()
-        child = start_background_warmup()  # cold numba cache: compile the detector path in parallel
+        children = start_background_warmup()  # cold numba cache: compile the detector path in parallel
         with self.world_lock:
             frame = self.camera.read(max(2.0, float(self.cfg.camera.timeout_s)))
             self.ring.put(frame, self.clock.now_ns(), self.clock.now_ns())
@@ -307,12 +313,7 @@ class Pipeline:
             f = self.ring.frame(slot)
             self.tracker.update(f)
             self._warm_control()
-            if child is not None:
-                try:
-                    child.wait(120)
-                except subprocess.TimeoutExpired:
-                    child.kill()
-                    child.wait()
+            wait_for(children)
             self.detector.fn(f)
         finally:
             self.ring.release(slot)
@@ -372,7 +373,7 @@ class Pipeline:
             spec = None
             if self.world is not None:
                 spec = self.world.new_trial(index, self.world_time_s())
-            self.min_seq = self.ring.published - 1
+            self.min_seq = self.grabber.first_seq_after_now() - 1  # frames of the old scene are refused
         self.spec = spec
         tr = TrialRecord(index=index)
         if spec is not None:
@@ -398,6 +399,7 @@ class Pipeline:
         self._commit_frame_t = None
         self._commit_frame_ns = None
         self._hold_ns = None
+        self._grasp_pending = False
         self.monitor.rearm(tr.t_start_ns)
         return tr
 
@@ -516,10 +518,18 @@ class Pipeline:
     def _grasp_done(self) -> None:
         tr = self.trial
         assert tr is not None
+        self._grasp_pending = False
         tr.locked_dofs = [int(j) for j in np.flatnonzero(self.controller.locked)]
         if self.world is not None:
-            with self.world_lock:
+            # never wait for the SIL camera inside a stage: while it renders (it holds the
+            # world lock) the judgement moves to the next frame
+            if not self.world_lock.acquire(blocking=False):
+                self._grasp_pending = True
+                return
+            try:
                 ok, why = self.world.grasp_success(self.fb.forces_n, self.fb.angles_rad, t=self.world_time_s())
+            finally:
+                self.world_lock.release()
             tr.success = bool(ok and tr.decided == tr.intended)
             tr.success_reason = why if tr.decided == tr.intended else f"wrong object decided ({tr.decided} != {tr.intended}); {why}"
         tr.outcome = "grasp_done"
@@ -574,6 +584,8 @@ class Pipeline:
         tr = self.trial
         if tr is None:
             return
+        if self._grasp_pending and self.phase == "reach":
+            self._grasp_done()
         tr.frames += 1
         now = self.clock.now_ns()
         in_phase = (now - self.phase_since_ns) * 1e-9
@@ -997,7 +1009,7 @@ class Session:
                     old_handlers[sig] = signal.signal(sig, self.request_stop)
                 handlers_installed = True
             # --- jitter hygiene (loop thread), then the threads
-            jitter = apply_jitter_settings(self.cfg.loop)
+            jitter = apply_jitter_settings(self.cfg.loop, gc_freeze=False)  # frozen after start-up, below
             old_switch = sys.getswitchinterval()
             sys.setswitchinterval(0.0005)
             jitter["switch_interval"] = "0.5 ms (was %.1f ms)" % (old_switch * 1e3)
@@ -1005,6 +1017,8 @@ class Session:
             warm_s = pipe.warm_up()
             first_trial.t_start_ns = pipe.phase_since_ns = self.clock.now_ns()
             pipe.start_threads()
+            if bool(self.cfg.loop.gc_freeze):  # everything start-up made is out of the collector's view
+                jitter["gc_freeze"] = apply_gc_freeze(True)
             pipe.notifier.ready(f"running {'SIL' if self.sim else 'real'} session at {self.rate} Hz")
             t_ready = time.monotonic()
             progress = self._progress()
@@ -1029,6 +1043,7 @@ class Session:
                 pipe.notifier.status(self._trial_line(tr))
                 # between trials: the hand back to the open pose, out of any degrade level
                 self._open_hand(pipe, timeout_s=1.0)
+                pipe.gc.between_trials()  # the full collection, while no deadline runs
                 index += 1
                 if pipe.stop_requested or (self.opts.max_frames is not None and pipe.loop.frames + 1 >= self.opts.max_frames):
                     break

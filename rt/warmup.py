@@ -1,12 +1,20 @@
 """Parallel JIT warm-up for cold starts (empty numba cache).
 
-Compiling every numba kernel the session needs takes ~15 s on a small 2-core machine when
-the cache is empty (first start after install, or after an update). The kernels of the
-object-estimation path (support plane, k-means, PCA shape, box deprojection) are compiled by
-a child process (``python -m rt.warmup``) on a synthetic depth frame *while* the session
-compiles the loop's own kernels (renderer, marker tracker, intent, control); the child's
-results land in the shared numba cache, from which the session then loads them. With a warm
-cache (the usual case) no child is started.
+Compiling every numba kernel the session needs takes ~10 s of CPU on a small 2-core machine
+when the cache is empty (first start after install, or after an update). The kernels of the
+object-estimation path (support plane, k-means, PCA shape, box deprojection; ~6.5 s) are
+compiled by two child processes *while* the session compiles the loop's own kernels
+(renderer, marker tracker, intent, control; ~3.7 s):
+
+- ``python -m rt.warmup estimator`` runs ``ObjectEstimator.estimate`` once on a synthetic
+  depth frame (every kernel of the path, in pipeline order);
+- ``python -m rt.warmup shape`` compiles the largest kernel, ``object_shape_on_plane``
+  (~2.4 s), directly with the estimator's own buffers, so it is in the cache by the time
+  the first child reaches it (if it is not, that child compiles it itself: slower, never
+  wrong).
+
+Their results land in the shared numba cache, from which the session then loads them. With a
+warm cache (the usual case) no child is started.
 """
 
 from __future__ import annotations
@@ -55,13 +63,51 @@ def warm_object_estimator(width: int = 640, height: int = 480) -> None:
     est.estimate(depth, intr, (280.5, 200.5, 360.5, 280.5))
 
 
-def start_background_warmup() -> subprocess.Popen | None:
-    """Start the child that compiles the detector-path kernels, if the cache is cold."""
+def warm_shape_kernel() -> None:
+    """Compile ``object_shape_on_plane`` with exactly the argument types ``estimate`` passes
+    (the estimator's own buffers and settings; a horizontal plane under a small box)."""
+    from rt.geometry.support_plane import object_shape_on_plane
+    from rt.perception.objects import ObjectEstimator
+
+    est = ObjectEstimator()
+    rng = np.random.default_rng(0)
+    n = min(400, est._obj.shape[0])
+    est._obj[:n] = rng.uniform((-0.03, -0.05, 0.6), (0.03, 0.05, 0.66), (n, 3))
+    est._plane[:] = (0.0, -1.0, 0.0, 0.05)
+    object_shape_on_plane(
+        est._obj, n, est._plane, est.lo_pct, est.hi_pct, est.footprint_lo_pct, est.footprint_hi_pct,
+        est.rest_gap_m, est.footprint_angles, est.footprint_refine,
+        est.footprint_search_points, est.complete_depth, est._scratch, est._tails, est._ext,
+        est._position, est._size, est._axes,
+    )
+
+
+JOBS = {"estimator": warm_object_estimator, "shape": warm_shape_kernel}
+
+
+def start_background_warmup() -> list[subprocess.Popen]:
+    """Start the children that compile the detector-path kernels, if the cache is cold
+    (none when it is warm)."""
     if not cache_is_cold():
-        return None
-    return subprocess.Popen([sys.executable, "-m", "rt.warmup"], cwd=str(Path(__file__).resolve().parents[1]),
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return []
+    root = str(Path(__file__).resolve().parents[1])
+    return [
+        subprocess.Popen([sys.executable, "-m", "rt.warmup", job], cwd=root,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        for job in JOBS
+    ]
 
 
-if __name__ == "__main__":  # pragma: no cover - the child
-    warm_object_estimator()
+def wait_for(children: list[subprocess.Popen], timeout_s: float = 120.0) -> None:
+    """Wait for the warm-up children; one that is still running after ``timeout_s`` is
+    killed (the session then compiles what is missing itself)."""
+    for child in children:
+        try:
+            child.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+
+
+if __name__ == "__main__":  # pragma: no cover - the children
+    JOBS[sys.argv[1] if len(sys.argv) > 1 else "estimator"]()

@@ -58,6 +58,7 @@ class CameraGrabber:
         self.events = events if events is not None else EventLog()
         self.timeout_s = float(timeout_s)
         self.frames = 0
+        self.rendered = 0  # frames read from the camera (== frames put in the ring, once published)
         self.errors = 0
         self.end_of_stream = False
         self._running = False
@@ -85,19 +86,32 @@ class CameraGrabber:
                 if self.errors <= 100:
                     self.events.log(self.clock.now_ns(), "camera.error", error=str(exc), errors=self.errors)
                 return True
+            self.rendered += 1  # under the lock, where ``first_seq_after_now`` reads it
             self.last_index = frame.index
             if self.after_frame is not None:
                 self.after_frame(frame)
-            if self.publish_at is not None and not self.clock.simulated:
-                due = self.publish_at(frame)
-                if self.clock.now_ns() > due:
-                    self.late_frames += 1
-                else:
-                    self.clock.sleep_until_ns(due)
-            arrival = self.clock.now_ns()
-            self.ring.put(frame, self.time_of(frame, arrival), arrival)
-            self.frames += 1
+        # outside the lock: the wait for the publish time must not block the lock's other users
+        if self.publish_at is not None and not self.clock.simulated:
+            due = self.publish_at(frame)
+            if self.clock.now_ns() > due:
+                self.late_frames += 1
+            else:
+                self.clock.sleep_until_ns(due)
+        arrival = self.clock.now_ns()
+        self.ring.put(frame, self.time_of(frame, arrival), arrival)
+        self.frames += 1
         return True
+
+    def first_seq_after_now(self) -> int:
+        """Ring sequence number of the first frame read from the camera after this call
+        (call it holding ``lock``). This thread puts frames in the ring in read order, one
+        seq each; a frame read before the call may still be waiting for its publish time
+        (``pending``). ``frames`` is read before ``published`` so that a put racing with
+        this call can only make the answer one too high (a frame skipped), never too low."""
+        done = self.frames
+        published = self.ring.published
+        pending = self.rendered - done
+        return published + pending
 
     def _run(self) -> None:
         while self._running:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import gc
 import os
 import threading
+import weakref
 from types import SimpleNamespace
 
 from rt.jitter import (
@@ -43,17 +44,33 @@ def test_gc_freeze_and_idle_collection():
     try:
         msg = apply_gc_freeze(True)
         assert msg.startswith("applied") and not gc.isenabled()
-        collector = IdleCollector(young_min_slack_ns=1_000_000, full_every_s=0.0, full_min_slack_ns=10_000_000)
+        collector = IdleCollector(young_min_slack_ns=1_000_000, mid_every_s=0.0, mid_min_slack_ns=10_000_000)
         _ = [[i] for i in range(1000)]  # make some garbage-tracked objects
         collector(500_000)  # too little slack: nothing
-        assert collector.young == 0 and collector.full == 0
-        collector(20_000_000)  # enough for a full collection
-        assert collector.full == 1
+        assert collector.young == 0 and collector.mid == 0
+        collector(20_000_000)  # enough for a generation-1 collection
+        assert collector.mid == 1 and collector.full == 0  # never a full collection in slack
         _ = [[i] for i in range(1000)]
-        collector.full_every_ns = 10**15
+        collector.mid_every_ns = 10**15
         collector(5_000_000)
         assert collector.young == 1
-        assert set(collector.summary()) == {"young_collections", "full_collections", "max_collect_ms"}
+        # a cycle that became garbage in generation 2 is only reclaimed between trials
+        holder = _Holder()
+        ref = weakref.ref(holder)
+        gc.collect(1)  # survivors of generations 0-1 move to generation 2
+        del holder
+        collector.mid_every_ns = 0
+        collector(20_000_000)  # generations 0-1 only
+        assert collector.mid == 2 and ref() is not None
+        collector.between_trials()
+        assert collector.full == 1 and ref() is None
+        assert set(collector.summary()) == {"young_collections", "mid_collections", "full_collections",
+                                            "max_collect_ms", "max_full_ms"}
     finally:
         release_gc_freeze()
     assert gc.isenabled()
+
+
+class _Holder:
+    def __init__(self) -> None:
+        self.me = self  # a reference cycle

@@ -25,10 +25,12 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
-from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
+
+if TYPE_CHECKING:  # scipy.spatial costs ~0.5 s to import: only when registering (library build/lookup)
+    from scipy.spatial import cKDTree
 
 
 @dataclass(frozen=True)
@@ -139,6 +141,9 @@ def register(
     for name, p in (("source", src_all), ("target", tgt_all)):
         if p.ndim != 2 or p.shape[1] != 3 or p.shape[0] < 4 or not np.all(np.isfinite(p)):
             raise ValueError(f"register: {name} must be a finite [N>=4, 3] array, got shape {p.shape}")
+    from scipy.spatial import cKDTree  # noqa: PLC0415 - see the import note at the top
+    from scipy.spatial.transform import Rotation  # noqa: PLC0415
+
     rng = np.random.default_rng(seed)
     src = _subsample(src_all, max_points, rng)
     tgt = _subsample(tgt_all, max_points, rng)

@@ -34,7 +34,6 @@ from dataclasses import dataclass, field, replace
 import numba
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
-from scipy.ndimage import median_filter, uniform_filter1d
 
 from rt.errors import InputError
 from rt.gesture.demo_io import Demonstration
@@ -212,6 +211,8 @@ class SggmFit:
 def _smooth(x: np.ndarray, t: np.ndarray, smooth_s: float) -> np.ndarray:
     dt = float(np.median(np.diff(t))) if t.size > 1 else 1.0
     win = max(1, int(round(smooth_s / dt)))
+    from scipy.ndimage import median_filter, uniform_filter1d  # noqa: PLC0415 - only when fitting
+
     y = median_filter(x, size=min(5, x.size), mode="nearest")
     return uniform_filter1d(y, size=win, mode="nearest")
 
