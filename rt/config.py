@@ -137,6 +137,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "commit_frames": Key(int, 8, "MTR-GIE commit: same running estimate over this many frames", _range(1, 1000)),
         "min_travel_m": Key(NUM, 0.2, "MTR-GIE commit: wrist at least this far from its first sample (m)", _range(0.0, 2.0)),
         "min_travel_frac": Key(NUM, 0.45, "MTR-GIE commit: travel needed = min(min_travel_m, this x first wrist-to-target distance); 0 = min_travel_m alone", _range(0.0, 1.0)),
+        "single_object_travel_m": Key(NUM, 0.05, "MTR-GIE commit with exactly one (confirmed) object on the table: travel needed (m), nothing to tell apart", _range(0.0, 2.0)),
         "forget_s": Key(NUM, 0.2, "MTR-GIE: time constant of exponential forgetting of old samples (s); 0 = all samples weigh equally (plain eq. 8)", _range(0.0, 100.0)),
         "head_vmc_radius_m": Key(NUM, 0.1, "Head-VMC: sphere radius around each object (m)", _range(0.001, 2.0)),
         "hand_vmc_fov_deg": Key(NUM, 87.0, "Hand-VMC: full horizontal field of view of the hand camera (deg)", _range(1.0, 179.0)),

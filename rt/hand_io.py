@@ -35,6 +35,7 @@ import numpy as np
 
 from rt.clock import Clock
 from rt.events import EventLog
+from rt.prealloc import committed
 
 try:  # the bridge is part of the distribution; keep hand_io importable on its own
     from firmware_bridge.errors import BridgeError, HandValueError
@@ -183,14 +184,14 @@ class HandIO:
         # preallocated logs
         cap = int(log_capacity)
         self.log_capacity = cap
-        self.w_seq = np.zeros(cap, dtype=np.int64)
-        self.w_frame_ns = np.zeros(cap, dtype=np.int64)
-        self.w_write_ns = np.zeros(cap, dtype=np.int64)
-        self.w_kind = np.zeros(cap, dtype=np.int8)
+        self.w_seq = committed(cap, dtype=np.int64)
+        self.w_frame_ns = committed(cap, dtype=np.int64)
+        self.w_write_ns = committed(cap, dtype=np.int64)
+        self.w_kind = committed(cap, dtype=np.int8)
         self.w_count = 0
-        self.r_t_ns = np.zeros(cap, dtype=np.int64)
-        self.r_angles = np.zeros((cap, 6), dtype=np.float64)
-        self.r_forces = np.zeros((cap, 6), dtype=np.float64)
+        self.r_t_ns = committed(cap, dtype=np.int64)
+        self.r_angles = committed((cap, 6), dtype=np.float64)
+        self.r_forces = committed((cap, 6), dtype=np.float64)
         self.r_count = 0
 
     # -- lifecycle -------------------------------------------------------------------------

@@ -25,6 +25,7 @@ import numpy as np
 
 from rt.clock import Clock
 from rt.deadline import DeadlineMonitor, Level
+from rt.prealloc import committed
 
 SUPPORTED_RATES_HZ = (30, 60, 90)
 
@@ -58,13 +59,13 @@ class FrameTimes:
 
     def __init__(self, capacity: int, n_stages: int) -> None:
         self.capacity = int(capacity)
-        self.slot = np.zeros(capacity, dtype=np.int64)
-        self.deadline_ns = np.zeros(capacity, dtype=np.int64)
-        self.begin_ns = np.zeros(capacity, dtype=np.int64)
-        self.end_ns = np.zeros(capacity, dtype=np.int64)
+        self.slot = committed(capacity, dtype=np.int64)
+        self.deadline_ns = committed(capacity, dtype=np.int64)
+        self.begin_ns = committed(capacity, dtype=np.int64)
+        self.end_ns = committed(capacity, dtype=np.int64)
         self.stage_ns = np.full((capacity, n_stages), -1, dtype=np.int64)
         self.wall_ns = np.full((capacity, n_stages), -1, dtype=np.int64)
-        self.missed = np.zeros(capacity, dtype=np.bool_)
+        self.missed = committed(capacity, dtype=np.bool_)
         self.count = 0  # frames written in total
 
     def valid(self) -> slice | np.ndarray:

@@ -451,11 +451,14 @@ class Pipeline:
         known = self.ids.known
         if self.phase == "wait_objects":
             self.intent.reset(known)
+            self._set_objects_confirmed(False)  # until a second detector result agrees
             self.controller.reset(known)
             self._intent_objects = len(known)
             self._set_phase("reach", objects=[o.id for o in known])
             return
         self.controller.update_objects(known)
+        if len(known) == n_known:
+            self._set_objects_confirmed(True)
         est = self.est
         if len(known) > n_known and (est is None or (est.committed is None and est.travel_m < 0.05)):
             # an object missed by the first detection, seen before the reach got going:
@@ -463,6 +466,10 @@ class Pipeline:
             self.intent.reset(known)
             self.est = None
             self.events.log(self.clock.now_ns(), "trial.objects_added", self.loop.frames, objects=[o.id for o in known])
+
+    def _set_objects_confirmed(self, ok: bool) -> None:
+        if hasattr(self.intent, "objects_confirmed"):  # MTR-GIE's single-object commit
+            self.intent.objects_confirmed = ok
 
     def _st_marker(self, ctx: Any) -> None:
         if not self.have_frame:

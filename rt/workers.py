@@ -27,6 +27,7 @@ from rt.clock import Clock
 from rt.errors import CameraEndOfStream, CameraError, ProsthandError
 from rt.events import EventLog
 from rt.frame_ring import FrameRing
+from rt.prealloc import committed
 
 
 class CameraGrabber:
@@ -176,7 +177,7 @@ class DetectorWorker:
         self.errors = 0
         self.first_run_ns: int | None = None
         self.last_run_ns: int | None = None
-        self.cost_ns = np.zeros(log_capacity, dtype=np.int64)  # wall time per run
+        self.cost_ns = committed(log_capacity, dtype=np.int64)  # wall time per run
         self.log_capacity = log_capacity
 
     # -- results ---------------------------------------------------------------------------

@@ -237,13 +237,39 @@ def test_travel_requirement_scales_with_a_short_reach():
     # object 0.2 m ahead of the first sample: need = min(0.2, 0.45 * 0.2) = 0.09 m
     objs = [SceneObject("a", "cup", (0.0, 0.4, 0.4))]
     pts = np.stack([np.full(20, 0.05), np.full(20, 0.4), np.linspace(0.2, 0.39, 20)], axis=1)  # 1 cm/frame
-    est = MtrGie(commit_frames=3, min_travel_m=0.2, min_travel_frac=0.45, forget_s=0.0)
+    # (one object: the single-object rule is switched off here to test the fraction rule)
+    est = MtrGie(commit_frames=3, min_travel_m=0.2, min_travel_frac=0.45, forget_s=0.0, single_object_travel_m=0.2)
     est.reset(objs)
     d0 = math.dist((0.05, 0.4, 0.2), (0.0, 0.4, 0.4))
     first = next(i for i, p in enumerate(pts) if est.update(i / 30, p).committed is not None)
     assert first == math.ceil(0.45 * d0 / 0.01 - 1e-9)
-    est = MtrGie(commit_frames=3, min_travel_m=0.2, min_travel_frac=0.0, forget_s=0.0)
+    est = MtrGie(commit_frames=3, min_travel_m=0.2, min_travel_frac=0.0, forget_s=0.0, single_object_travel_m=0.2)
     est.reset(objs)
     assert all(est.update(i / 30, p).committed is None for i, p in enumerate(pts))  # 0.19 m < 0.2 m
     with pytest.raises(ValueError):
         MtrGie(min_travel_frac=1.5)
+
+
+def _first_commit(est: MtrGie, pts: np.ndarray) -> int | None:
+    return next((i for i, p in enumerate(pts) if est.update(i / 30, p).committed is not None), None)
+
+
+def test_single_confirmed_object_commits_once_the_reach_has_started():
+    cup = SceneObject("a", "cup", (0.0, 0.4, 0.6))
+    pts = np.stack([np.full(40, 0.05), np.full(40, 0.4), np.linspace(0.2, 0.59, 40)], axis=1)  # 1 cm/frame
+    est = MtrGie(commit_frames=3, min_travel_m=0.2, min_travel_frac=0.45, forget_s=0.0, single_object_travel_m=0.05)
+    est.reset([cup])
+    five_cm = next(i for i, p in enumerate(pts) if np.linalg.norm(p - pts[0]) >= 0.05)
+    assert _first_commit(est, pts) == max(five_cm, 3)  # 5 cm travelled, 3 frames with the same estimate
+    # not confirmed yet (a detector may have missed an object): the usual rule, 0.45 x D0
+    est.reset([cup])
+    est.objects_confirmed = False
+    d0 = math.dist((0.05, 0.4, 0.2), (0.0, 0.4, 0.6))
+    assert _first_commit(est, pts) == math.ceil(0.45 * d0 / 0.01 - 1e-9)
+    # two objects: the single-object rule does not apply
+    est.objects_confirmed = True
+    est.reset([cup, SceneObject("b", "apple", (0.3, 0.4, 0.6))])
+    first = _first_commit(est, pts)
+    assert first is not None and first > five_cm
+    with pytest.raises(ValueError):
+        MtrGie(single_object_travel_m=-0.1)

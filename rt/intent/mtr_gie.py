@@ -32,7 +32,12 @@ first frame where it has been the same object for ``commit_frames`` consecutive 
 and the wrist has travelled at least min(``min_travel_m``, ``min_travel_frac`` x the
 distance from the first wrist sample to that object) from its first sample (the
 fraction keeps short reaches decidable; ``min_travel_frac = 0`` uses ``min_travel_m``
-alone).
+alone). With exactly one object on the table there is nothing to tell apart: the travel
+needed is then at most ``single_object_travel_m`` (the reach has started), so the grasping
+stage spans most of the reach as in the paper's single-object experiment. The caller can
+withhold that while the object set is not yet confirmed (``objects_confirmed = False``:
+a detector that missed an object in its first result must not make a two-object table
+look like a one-object table).
 
 Degenerate cases (each gives ``running = None`` with a ``reason``, or a fallback):
 
@@ -118,6 +123,7 @@ class MtrGie:
         min_travel_m: float = 0.2,
         forget_s: float = 0.2,
         min_travel_frac: float = 0.45,
+        single_object_travel_m: float = 0.05,
     ) -> None:
         if hand_side not in ("right", "left"):
             raise ValueError(f"hand_side must be 'right' or 'left', got {hand_side!r}")
@@ -135,6 +141,10 @@ class MtrGie:
         if not 0.0 <= min_travel_frac <= 1.0:
             raise ValueError(f"min_travel_frac must be in [0, 1], got {min_travel_frac}")
         self.min_travel_frac = float(min_travel_frac)
+        if single_object_travel_m < 0:
+            raise ValueError(f"single_object_travel_m must be >= 0, got {single_object_travel_m}")
+        self.single_object_travel_m = float(single_object_travel_m)
+        self.objects_confirmed = True  # see the module docstring
         self._d0 = np.zeros(0)  # distance from the first wrist sample to each object
         self._best = -1
         self.estimate = IntentEstimate()
@@ -158,6 +168,7 @@ class MtrGie:
             min_travel_m=cfg_intent.min_travel_m,
             forget_s=cfg_intent.forget_s,
             min_travel_frac=cfg_intent.min_travel_frac,
+            single_object_travel_m=cfg_intent.single_object_travel_m,
         )
 
     # ------------------------------------------------------------------ state
@@ -226,6 +237,8 @@ class MtrGie:
         need = None
         if running is not None and self.min_travel_frac > 0.0:
             need = min(self.commit.min_travel_m, self.min_travel_frac * self._d0[self._best])
+        if running is not None and self._obj.shape[0] == 1 and self.objects_confirmed:
+            need = min(self.commit.min_travel_m if need is None else need, self.single_object_travel_m)
         if e.committed is None and self.commit.observe(running, e.travel_m, need):
             e.committed = running
             e.committed_t = float(t)
