@@ -120,6 +120,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "stale_frame_ms": Key(NUM, 30.0, "never command from a frame older than this", _range(1.0, 1000.0)),
         "hold_s": Key(NUM, 0.5, "hold time before the grasp counts as done", _range(0.0, 60.0)),
         "angle_tolerance_deg": Key(NUM, 3.0, "a DOF has reached its target angle within this (deg)", _range(0.1, 30.0)),
+        "max_target_shift_m": Key(NUM, 0.03, "after the commit, a new estimate of the target farther than this from the committed one is not taken (objects are static; the approaching hand corrupts late estimates) (m)", _range(0.0, 1.0)),
         "grasp_end_margin_m": Key(NUM, 0.01, "grasping ends when D <= d_min of F + this (m)", _range(0.0, 0.2)),
         "grasp_stop_s": Key(NUM, 0.5, "grasping also ends when D has not shrunk by 5 mm for this long at DoC >= grasp_stop_doc (s)", _range(0.05, 10.0)),
         "grasp_stop_doc": Key(NUM, 0.8, "DoC of F (0..1) from which a stopped wrist ends the grasping stage", _range(0.0, 1.0)),

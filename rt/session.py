@@ -456,7 +456,7 @@ class Pipeline:
             self._intent_objects = len(known)
             self._set_phase("reach", objects=[o.id for o in known])
             return
-        self.controller.update_objects(known)
+        self.controller.update_objects(known, self.now_s())
         if len(known) == n_known:
             self._set_objects_confirmed(True)
         est = self.est
@@ -1266,6 +1266,7 @@ class Session:
                 "success_rate": (sum(1 for r in done if r.success) / len(done)) if done else None,
                 "intent_accuracy": (sum(1 for r in decided if r.decided == r.intended) / len(decided)) if decided else None,
                 "r2_mean": float(np.mean(r2s)) if r2s else None,
+                "r2_median": float(np.median(r2s)) if r2s else None,
                 "rmse_deg_mean": float(np.mean(rmses)) if rmses else None,
                 "duration_s_mean": float(np.mean(durs)) if durs else None,
                 "duration_s_std": float(np.std(durs)) if durs else None,

@@ -345,3 +345,28 @@ def test_wrist_stopping_short_of_d_min_ends_grasping():
         d = max(0.40 - 0.3 * i * DT, 0.2)
         cmd = ctrl.step(10 + i * DT, (0.0, 0.4, 0.7 - d), 10 + i * DT, committed(), hand.feedback())
     assert cmd.state == "GRASPING"
+
+
+def test_a_jump_of_the_committed_target_is_not_taken():
+    """Objects are static: after the commit a far-off new estimate of the target (the hand
+    itself in the object's box) must not make D jump; a small refinement is taken."""
+    from rt.events import EventLog
+
+    log = EventLog()
+    c = cfg(max_target_shift_m=0.03)
+    ctrl = GraspController(c, library(), AngleMap.load(), events=log)
+    ctrl.reset([OBJ])
+    hand = SpringHand()
+    run_reach(ctrl, hand, n_steps=10, commit_at=3)
+    assert ctrl.state is State.GRASPING
+    near = SceneObject("o0", "cup", (0.01, 0.4, 0.69), (0.08, 0.08, 0.1))  # 1.4 cm: taken
+    ctrl.update_objects([near], now=1.0)
+    assert ctrl.target_obj.xyz == near.xyz
+    jump = SceneObject("o0", "cup", (0.0, 0.4, 0.58), (0.08, 0.08, 0.1))  # 12 cm toward the wrist
+    ctrl.update_objects([jump], now=1.1)
+    assert ctrl.target_obj.xyz == near.xyz
+    ctrl.update_objects([jump], now=1.2)
+    assert log.count("control.target_shift_rejected") == 1
+    # a new reach starts from the new estimates again
+    ctrl.reset([jump])
+    assert ctrl.target_obj is None and ctrl._objects["o0"].xyz == jump.xyz

@@ -86,6 +86,7 @@ class GraspController:
         self.stale_s = float(c.stale_frame_ms) * 1e-3
         self.hold_s = float(c.hold_s)
         self.end_margin_m = float(c.grasp_end_margin_m)
+        self.max_target_shift_m = float(c.max_target_shift_m)
         self.stop_s = float(c.grasp_stop_s)
         self.stop_doc = float(c.grasp_stop_doc)
         self.tighten_timeout_s = float(c.tighten_timeout_s)
@@ -109,10 +110,12 @@ class GraspController:
     # ----------------------------------------------------------------- control
     def reset(self, objects: Sequence[SceneObject]) -> None:
         """A new reach: back to INTENT (also leaves SAFE)."""
-        self.update_objects(objects)
-        self.state = State.INTENT
         self.target_id: str | None = None
         self.target_obj: SceneObject | None = None
+        self._target_ref_xyz: tuple[float, ...] | None = None
+        self._shift_reported = False
+        self.update_objects(objects)
+        self.state = State.INTENT
         self.lookup: Any = None
         self.function: Any = None
         self._have_cmd = False
@@ -128,11 +131,29 @@ class GraspController:
         self._extra[:] = 0.0
         self.d_m: float | None = None
 
-    def update_objects(self, objects: Sequence[SceneObject]) -> None:
-        """New object positions from the detector (the committed target keeps its id)."""
+    def update_objects(self, objects: Sequence[SceneObject], now: float | None = None) -> None:
+        """New object positions from the detector (the committed target keeps its id).
+
+        Objects are static while the wrist moves: a new estimate of the committed target
+        that lies more than control.max_target_shift_m from the one grasping started with
+        is not taken (event ``target_shift_rejected``, once per target). Such a jump comes
+        from the hand itself entering the object's box and depth window as it closes in;
+        taking it would make D jump and end the grasping stage early."""
         self._objects = {o.id: o for o in objects}
-        if getattr(self, "target_id", None) is not None and self.target_id in self._objects:
-            self.target_obj = self._objects[self.target_id]
+        tid = getattr(self, "target_id", None)
+        if tid is None or tid not in self._objects:
+            return
+        new = self._objects[tid]
+        ref = self._target_ref_xyz
+        shift = math.dist(new.xyz, ref) if ref is not None else 0.0
+        if shift <= self.max_target_shift_m:
+            self.target_obj = new
+        else:
+            self._objects[tid] = self.target_obj
+            if not self._shift_reported and self.event_log is not None:
+                self.event_log.log(int((now if now is not None else 0.0) * 1e9), "control.target_shift_rejected",
+                                   id=tid, shift_m=round(shift, 4))
+            self._shift_reported = True
 
     def request_release(self) -> None:
         """Open the hand (from GRASPING, TIGHTENING or HOLD)."""
@@ -250,6 +271,8 @@ class GraspController:
         self.lookup = res
         self.function = res.entry.function
         self.target_id, self.target_obj = committed, obj
+        self._target_ref_xyz = tuple(float(v) for v in obj.xyz)
+        self._shift_reported = False
         if res.warning:
             self._event(events, now, "library_warning", message=res.warning)
         self._dof_state[:] = FREE
