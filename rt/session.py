@@ -1288,13 +1288,11 @@ class Session:
 
 
 def events_summary(log: EventLog, keep: int = 400) -> dict[str, Any]:
-    counts: dict[str, int] = {}
-    for e in log.events():
-        counts[e.kind] = counts.get(e.kind, 0) + 1
     items = log.events()
     if len(items) > keep:  # the first and the last events (start-up and shutdown both matter)
         items = items[: keep // 2] + items[-(keep // 2):]
-    return {"counts": counts, "dropped": log.dropped, "kept": len(items), "log": [e.to_dict() for e in items]}
+    return {"counts": log.counts(), "dropped": len(log) - len(items) + log.dropped, "kept": len(items),
+            "log": [e.to_dict() for e in items]}
 
 
 def write_report(session: Session, report: dict[str, Any], directory: Path, plots: bool = True) -> list[Path]:
