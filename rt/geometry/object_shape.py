@@ -121,6 +121,60 @@ def _percentile(a: np.ndarray, n: int, q: float) -> float:
 
 
 @numba.njit(cache=True, nogil=True)
+def _covariance3(points: np.ndarray, n: int, nx: float, ny: float, nz: float, d: float, tol: float,
+                 min_count: int, work: np.ndarray, mean: np.ndarray) -> int:
+    """Mean (into ``mean[3]``) and covariance (into ``work[3, 3]``, divided by the count) of
+    the points of ``points[:n]`` within ``tol`` of the plane n . p + d = 0, or of all of them
+    when ``tol < 0``. Returns the count; below ``min_count`` nothing is written."""
+    take_all = tol < 0.0
+    c = 0
+    m0 = 0.0
+    m1 = 0.0
+    m2 = 0.0
+    for i in range(n):
+        if take_all or abs(points[i, 0] * nx + points[i, 1] * ny + points[i, 2] * nz + d) <= tol:
+            m0 += points[i, 0]
+            m1 += points[i, 1]
+            m2 += points[i, 2]
+            c += 1
+    if c < min_count:
+        return c
+    m0 /= c
+    m1 /= c
+    m2 /= c
+    c00 = 0.0
+    c01 = 0.0
+    c02 = 0.0
+    c11 = 0.0
+    c12 = 0.0
+    c22 = 0.0
+    for i in range(n):
+        if take_all or abs(points[i, 0] * nx + points[i, 1] * ny + points[i, 2] * nz + d) <= tol:
+            d0 = points[i, 0] - m0
+            d1 = points[i, 1] - m1
+            d2 = points[i, 2] - m2
+            c00 += d0 * d0
+            c01 += d0 * d1
+            c02 += d0 * d2
+            c11 += d1 * d1
+            c12 += d1 * d2
+            c22 += d2 * d2
+    work[0, 0] = c00 / c
+    work[0, 1] = c01 / c
+    work[0, 2] = c02 / c
+    work[1, 0] = c01 / c
+    work[1, 1] = c11 / c
+    work[1, 2] = c12 / c
+    work[2, 0] = c02 / c
+    work[2, 1] = c12 / c
+    work[2, 2] = c22 / c
+    mean[0] = m0
+    mean[1] = m1
+    mean[2] = m2
+    return c
+
+
+@numba.njit(cache=True, nogil=True)
 def object_shape(
     points: np.ndarray,
     n: int,
@@ -142,41 +196,10 @@ def object_shape(
             axes[j, i] = 0.0
     if n == 0:
         return 0
-    m0 = 0.0
-    m1 = 0.0
-    m2 = 0.0
-    for i in range(n):
-        m0 += points[i, 0]
-        m1 += points[i, 1]
-        m2 += points[i, 2]
-    m0 /= n
-    m1 /= n
-    m2 /= n
-    c00 = 0.0
-    c01 = 0.0
-    c02 = 0.0
-    c11 = 0.0
-    c12 = 0.0
-    c22 = 0.0
-    for i in range(n):
-        d0 = points[i, 0] - m0
-        d1 = points[i, 1] - m1
-        d2 = points[i, 2] - m2
-        c00 += d0 * d0
-        c01 += d0 * d1
-        c02 += d0 * d2
-        c11 += d1 * d1
-        c12 += d1 * d2
-        c22 += d2 * d2
-    work[0, 0] = c00 / n
-    work[0, 1] = c01 / n
-    work[0, 2] = c02 / n
-    work[1, 0] = c01 / n
-    work[1, 1] = c11 / n
-    work[1, 2] = c12 / n
-    work[2, 0] = c02 / n
-    work[2, 1] = c12 / n
-    work[2, 2] = c22 / n
+    _covariance3(points, n, 0.0, 0.0, 0.0, 0.0, -1.0, 1, work, position)  # all points; position = centroid
+    m0 = position[0]
+    m1 = position[1]
+    m2 = position[2]
     _jacobi_eig3(work, axes)  # eigenvalues on work's diagonal, eigenvectors = axes' columns
     e0 = work[0, 0]
     e1 = work[1, 1]

@@ -32,7 +32,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from rt.geometry.object_shape import _jacobi_eig3, _percentile
+from rt.geometry.object_shape import _covariance3, _jacobi_eig3, _percentile
 
 _LCG_A = 6364136223846793005
 _LCG_C = 1442695040888963407
@@ -56,50 +56,12 @@ def _d2(points: np.ndarray, i: int, j: int) -> float:
 def _refine(points: np.ndarray, n: int, tol: float, plane: np.ndarray, work: np.ndarray, vec: np.ndarray) -> int:
     """Least-squares plane through the inliers of ``plane``; returns their count (plane
     left unchanged when fewer than 3)."""
-    nx, ny, nz, d = plane[0], plane[1], plane[2], plane[3]
-    c = 0
-    m0 = 0.0
-    m1 = 0.0
-    m2 = 0.0
-    for i in range(n):
-        h = points[i, 0] * nx + points[i, 1] * ny + points[i, 2] * nz + d
-        if abs(h) <= tol:
-            m0 += points[i, 0]
-            m1 += points[i, 1]
-            m2 += points[i, 2]
-            c += 1
+    c = _covariance3(points, n, plane[0], plane[1], plane[2], plane[3], tol, 3, work, vec[0])
     if c < 3:
         return c
-    m0 /= c
-    m1 /= c
-    m2 /= c
-    c00 = 0.0
-    c01 = 0.0
-    c02 = 0.0
-    c11 = 0.0
-    c12 = 0.0
-    c22 = 0.0
-    for i in range(n):
-        h = points[i, 0] * nx + points[i, 1] * ny + points[i, 2] * nz + d
-        if abs(h) <= tol:
-            a0 = points[i, 0] - m0
-            a1 = points[i, 1] - m1
-            a2 = points[i, 2] - m2
-            c00 += a0 * a0
-            c01 += a0 * a1
-            c02 += a0 * a2
-            c11 += a1 * a1
-            c12 += a1 * a2
-            c22 += a2 * a2
-    work[0, 0] = c00 / c
-    work[0, 1] = c01 / c
-    work[0, 2] = c02 / c
-    work[1, 0] = c01 / c
-    work[1, 1] = c11 / c
-    work[1, 2] = c12 / c
-    work[2, 0] = c02 / c
-    work[2, 1] = c12 / c
-    work[2, 2] = c22 / c
+    m0 = vec[0, 0]  # the inliers' centroid (vec's first row, before the eigenvectors overwrite it)
+    m1 = vec[0, 1]
+    m2 = vec[0, 2]
     _jacobi_eig3(work, vec)
     j = 0
     if work[1, 1] < work[j, j]:
