@@ -3,77 +3,50 @@ frame layout of :class:`firmware_bridge.can_map.CanFrameMap`."""
 
 from __future__ import annotations
 
-import threading
 import time
 from collections.abc import Callable
 
 from firmware_bridge.can_map import DEFAULT_CAN_MAP, CanFrameMap
 from firmware_bridge.codec import Request
-from firmware_bridge.emulator.faults import FaultConfig, FaultInjector
+from firmware_bridge.emulator.faults import FaultConfig
 from firmware_bridge.emulator.model import HandModel
 from firmware_bridge.emulator.server import handle_request
+from firmware_bridge.emulator.serving import ServedHand
 from firmware_bridge.errors import TransportError
 
 
-class CanEmulatorServer:
+class CanEmulatorServer(ServedHand):
     """Serve the model on ``interface:channel`` (e.g. ``virtual``/``vcan0`` via socketcan).
     Reply timing: request plus reply frame bits at ``bitrate`` (no bit stuffing)."""
+
+    thread_name = "hand-emulator-can"
 
     def __init__(self, model: HandModel | None = None, channel: str = "prosthand", interface: str = "virtual",
                  hand_id: int = 1, faults: FaultConfig | None = None, seed: int | None = 0,
                  clock: Callable[[], float] | None = None, bitrate: int = 1_000_000,
                  realtime_bytes: bool = True, can_map: CanFrameMap | None = None) -> None:
-        self.model = model or HandModel(clock=clock, hand_id=hand_id)
-        self.model.hand_id = hand_id
-        if clock is not None:
-            self.model.clock = clock
+        super().__init__(model, hand_id, faults, seed, clock, realtime_bytes,
+                         ("requests", "replies", "ignored_other_id", "rejected", "bad_frames"))
         self.channel = channel
         self.interface = interface
         self.bitrate = bitrate
         self.map = can_map or DEFAULT_CAN_MAP
-        self.faults = FaultInjector(faults, seed)
-        self.realtime_bytes = realtime_bytes
-        self.stats = {"requests": 0, "replies": 0, "ignored_other_id": 0, "rejected": 0, "bad_frames": 0}
-        self._stop = threading.Event()
-        self._thread: threading.Thread | None = None
         self.bus = None
         self.port = f"{interface}:{channel}"
-        self.error: BaseException | None = None
 
-    def start(self) -> CanEmulatorServer:
+    def _open(self) -> None:
         import can
 
-        if self._thread is not None:
-            return self
         try:
             self.bus = can.Bus(channel=self.channel, interface=self.interface)
         except Exception as exc:
             raise TransportError(f"cannot open CAN bus {self.interface}:{self.channel}: {exc}") from exc
         self._can = can
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._serve, name="hand-emulator-can", daemon=True)
-        self._thread.start()
-        return self
 
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+    def _close(self) -> None:
         if self.bus is not None:
             self.bus.shutdown()
             self.bus = None
-
-    def __enter__(self) -> CanEmulatorServer:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
-
-    def all_stats(self) -> dict:
-        f = self.faults
-        return {**self.stats, "dropped": f.dropped, "corrupted": f.corrupted, "muted": f.muted,
-                "out_of_range_writes": self.model.out_of_range_writes}
 
     def _serve(self) -> None:
         m = self.map

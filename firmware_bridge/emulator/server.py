@@ -10,15 +10,15 @@ from __future__ import annotations
 
 import os
 import select
-import threading
 import time
 import tty
 from collections.abc import Callable
 from pathlib import Path
 
 from firmware_bridge.codec import Request, get_codec
-from firmware_bridge.emulator.faults import FaultConfig, FaultInjector
+from firmware_bridge.emulator.faults import FaultConfig
 from firmware_bridge.emulator.model import HandModel
+from firmware_bridge.emulator.serving import ServedHand
 from firmware_bridge.errors import TransportError
 
 BITS_PER_BYTE = 10  # start + 8 data + stop
@@ -41,7 +41,7 @@ def handle_request(model: HandModel, req: Request) -> tuple[bytes | None, bool]:
     return None, model.write_memory(req.addr, req.data)
 
 
-class EmulatorServer:
+class EmulatorServer(ServedHand):
     """Serve a :class:`HandModel` on a pseudo-terminal.
 
     ``clock``: time source of the physics (default: the model's clock, time.monotonic);
@@ -57,27 +57,16 @@ class EmulatorServer:
         if baud <= 0:
             raise TransportError(f"baud rate {baud} must be positive")
         self.baud = int(baud)
-        self.model = model or HandModel(clock=clock, hand_id=hand_id)
-        self.model.hand_id = hand_id
-        if clock is not None:
-            self.model.clock = clock
+        super().__init__(model, hand_id, faults, seed, clock, realtime_bytes,
+                         ("requests", "replies", "ignored_other_id", "rejected", "bad_frames", "discarded_bytes"))
         self.link_path = Path(link_path) if link_path is not None else None
-        self.faults = FaultInjector(faults, seed)
-        self.realtime_bytes = realtime_bytes
         self.port: str | None = None
         self._master = -1
         self._slave = -1
-        self._thread: threading.Thread | None = None
-        self._stop = threading.Event()
-        self.stats = {"requests": 0, "replies": 0, "ignored_other_id": 0, "rejected": 0,
-                      "bad_frames": 0, "discarded_bytes": 0}
-        self.error: BaseException | None = None
 
     # ------------------------------------------------------------------ lifecycle
 
-    def start(self) -> EmulatorServer:
-        if self._thread is not None:
-            return self
+    def _open(self) -> None:
         self._master, self._slave = os.openpty()
         tty.setraw(self._slave)
         self.port = os.ttyname(self._slave)
@@ -89,16 +78,8 @@ class EmulatorServer:
                 os.close(self._slave)
                 raise TransportError(f"link path {self.link_path} exists and is not a symlink")
             self.link_path.symlink_to(self.port)
-        self._stop.clear()
-        self._thread = threading.Thread(target=self._serve, name="hand-emulator", daemon=True)
-        self._thread.start()
-        return self
 
-    def stop(self) -> None:
-        self._stop.set()
-        if self._thread is not None:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+    def _close(self) -> None:
         for fd in (self._master, self._slave):
             if fd >= 0:
                 try:
@@ -109,21 +90,10 @@ class EmulatorServer:
         if self.link_path is not None and self.link_path.is_symlink():
             self.link_path.unlink()
 
-    def __enter__(self) -> EmulatorServer:
-        return self.start()
-
-    def __exit__(self, *exc: object) -> None:
-        self.stop()
-
     @property
     def device(self) -> str:
         """What a host opens: the link path if any, else the pty slave."""
         return str(self.link_path) if self.link_path is not None else str(self.port)
-
-    def all_stats(self) -> dict:
-        f = self.faults
-        return {**self.stats, "dropped": f.dropped, "corrupted": f.corrupted, "muted": f.muted,
-                "out_of_range_writes": self.model.out_of_range_writes}
 
     # ------------------------------------------------------------------ serving
 
