@@ -24,10 +24,7 @@ Run on its own: ``python tools/export/mediapipe_hands.py OUT_DIR`` prints the en
 
 from __future__ import annotations
 
-import hashlib
 import json
-import os
-import subprocess
 import sys
 import tempfile
 import zipfile
@@ -36,6 +33,7 @@ from typing import Any
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _graph_rewrites import REWRITE_NAME, canonical_names, rewrite_prelu  # noqa: E402
+from _tooling import run_tool, sha256_bytes, sha256_file  # noqa: E402
 
 PACKAGE = "mediapipe"
 VERSION = "0.10.21"
@@ -89,28 +87,15 @@ MODELS: list[dict[str, Any]] = [
 ]
 
 
-def sha256_bytes(data: bytes) -> str:
-    return hashlib.sha256(data).hexdigest()
 
 
-def sha256_file(path: Path) -> str:
-    return sha256_bytes(path.read_bytes())
 
 
-def _run(cmd: list[str], what: str) -> str:
-    # tf2onnx names folded constants in set-iteration order: a fixed hash seed makes
-    # the converted file byte-reproducible.
-    env = dict(os.environ, PYTHONHASHSEED="0", TF_CPP_MIN_LOG_LEVEL="2")
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env)
-    if proc.returncode != 0:
-        tail = (proc.stderr or proc.stdout).strip().splitlines()[-15:]
-        raise RuntimeError(f"{what} failed (exit {proc.returncode}): {' '.join(cmd)}\n" + "\n".join(tail))
-    return proc.stdout
 
 
 def download_wheel(dest: Path) -> Path:
     """``pip download mediapipe==0.10.21 --no-deps`` into ``dest``; the wheel's path."""
-    _run(
+    run_tool(
         [sys.executable, "-m", "pip", "download", "--no-deps", "--only-binary", ":all:",
          "-d", str(dest), f"{PACKAGE}=={VERSION}"],
         "pip download",
@@ -185,7 +170,7 @@ def export(out_dir: str | Path) -> list[dict[str, Any]]:
                 tflite = tmp / Path(spec["member"]).name
                 tflite.write_bytes(data)
                 target = out / f"{spec['name']}.onnx"
-                _run(
+                run_tool(
                     [sys.executable, "-m", "tf2onnx.convert", "--tflite", str(tflite),
                      "--output", str(target), "--opset", str(OPSET)],
                     f"tf2onnx on {spec['member']}",
