@@ -15,7 +15,7 @@ REPORT_KEYS_HELP = (
     "host{cpu_model, cores, ...}, notes[], trials[{index, object, intended, decided, success, success_reason, "
     "outcome, duration_s, r2, rmse_deg, r2_per_dof, rmse_deg_per_dof, decision_doc, decision_time_s, spacing_m, "
     "layout, objects, frames, grasp_samples, locked_dofs, trial_time_s}], summary{trials, successes, success_rate, "
-    "intent_accuracy, r2_mean, rmse_deg_mean, duration_s_mean, duration_s_std}, latency{clock, rate_hz, budget_ms, "
+    "intent_accuracy, r2_mean, r2_median, rmse_deg_mean, duration_s_mean, duration_s_std}, latency{clock, rate_hz, budget_ms, "
     "frames, deadline_misses, skipped_slots, late_starts, p50_ms, p95_ms, p99_ms, max_ms, per_stage{stage: {n, "
     "p50_ms, p95_ms, p99_ms, max_ms, mean_ms}}, frame_to_command_ms{...}, misses_by_stage}, hand_bus{frames, "
     "retries, errors, timeouts, ...}, detector{...}, degrade{...}, jitter{...}, selftest{ok, checks}, "
