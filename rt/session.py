@@ -92,6 +92,7 @@ class RunOptions:
     stall_stage: str = "intent"
     max_frames: int | None = None  # stop after this many frames (profile)
     exit_after_first_command: bool = False  # start-up measurement
+    exit_after_first_detection: bool = False  # start-up measurement, detector included
     recording: str | None = None  # profile --recording
     layout: str = "multi"
     max_trial_s: float = 12.0
@@ -296,15 +297,31 @@ class Pipeline:
         self._grasp_pending = False  # grasp_done seen, success not judged yet (world busy)
         self.detector_frames_seen = 0
         self._intent_objects = 0
+        self.detector_path: Any = None  # rt.warmup.DeferredDetectorPath while a cold start compiles it
 
     # ------------------------------------------------------------------ lifecycle
-    def warm_up(self) -> float:
+    def warm_up(self, children: list | None = None) -> float:
         """Run every per-frame kernel once before the loop (numba JIT compile / cache load,
-        ONNX warm-up) so none of it lands in a budgeted stage; returns the seconds it took."""
-        from rt.warmup import start_background_warmup, wait_for
+        ONNX warm-up) so none of it lands in a budgeted stage; returns the seconds it took.
+
+        ``children``: the warm-up children the session started (cold numba cache). The
+        renderer's is waited for before the first frame. The detector path's are waited for
+        here in lockstep mode (results must not depend on compile times); in real time
+        the loop starts without them and the detector thread is held until they are done
+        and their kernels are loaded (``detector_path``), so the hand is commanded while
+        they compile."""
+        from rt.warmup import (
+            DeferredDetectorPath,
+            split_children,
+            wait_for,
+            warm_marker_tracker,
+            warm_object_estimator,
+        )
 
         t = time.perf_counter()
-        children = start_background_warmup()  # cold numba cache: compile the detector path in parallel
+        render_children, detector_children = split_children(children or [])
+        self._warm_control()
+        wait_for(render_children)
         with self.world_lock:
             frame = self.camera.read(max(2.0, float(self.cfg.camera.timeout_s)))
             self.ring.put(frame, self.clock.now_ns(), self.clock.now_ns())
@@ -312,9 +329,14 @@ class Pipeline:
         try:
             f = self.ring.frame(slot)
             self.tracker.update(f)
-            self._warm_control()
-            wait_for(children)
-            self.detector.fn(f)
+            warm_marker_tracker(f.intrinsics.width, f.intrinsics.height)  # all of it, marker seen or not
+            if detector_children and not self.lockstep:
+                self.detector_path = DeferredDetectorPath(detector_children)
+                self.detector.hold_until(self.detector_path.ready)
+            else:
+                wait_for(detector_children)
+                warm_object_estimator()  # both estimator paths: loaded now, never compiled on the detector thread
+                self.detector.fn(f)
         finally:
             self.ring.release(slot)
         self.tracker.reset()
@@ -322,6 +344,11 @@ class Pipeline:
         return time.perf_counter() - t
 
     def _warm_control(self) -> None:
+        # the gesture function F(D) the controller evaluates from GRASPING on (the made-up
+        # reach below does not commit); the types of SGGMFunction.evaluate_into
+        from rt.gesture.sggm import DEGREE, N_DOF, eval_poly6_into
+
+        eval_poly6_into(np.zeros((N_DOF, DEGREE + 1)), 0.0, 1.0, 0.5, np.empty(N_DOF))
         # the control path: intent estimator and grasp controller on a made-up reach
         obj = SceneObject("warm-up", "cup", (0.0, 0.1, 0.7), (0.08, 0.1, 0.08))
         self.intent.reset([obj])
@@ -441,7 +468,7 @@ class Pipeline:
         if self.lockstep:
             self.detector.poll(self.clock.now_ns())
         res = self.detector.latest()
-        if res is None or res.seq == self.det_seen or res.frame_seq <= self.min_seq:
+        if res is None or res.seq == self.det_seen or res.frame_seq <= self.min_seq or self.phase == "warming":
             return
         self.det_seen = res.seq
         self.detector_frames_seen += 1
@@ -578,8 +605,15 @@ class Pipeline:
             self.first_command_boottime_s = self.hand_io.first_write_boottime_s
             if self.opts.exit_after_first_command:
                 self.stop_requested = True
+        if (self.opts.exit_after_first_detection and self.first_command_boottime_s is not None
+                and self.detector.first_result_boottime_s is not None):
+            self.stop_requested = True
         if self.stop_requested:
             self._end_trial(ctx, "stopped")
+            return
+        if self.phase == "warming":  # before the first trial of a cold start (Session.run)
+            if self.detector.ready:
+                ctx.stop = True
             return
         if self.grabber.end_of_stream and not self.have_frame:
             self.stop_requested = True  # a finished recording ends the session
@@ -624,7 +658,7 @@ class Pipeline:
 
     def _st_telemetry(self, ctx: Any) -> None:
         tr = self.trace
-        if not self.have_frame or tr.n >= tr.capacity or self.phase in ("wait_objects", "idle", "done"):
+        if not self.have_frame or tr.n >= tr.capacity or self.phase in ("wait_objects", "warming", "idle", "done"):
             return
         i = tr.n
         tr.t_s[i] = self.frame_time_s()
@@ -971,17 +1005,25 @@ class Session:
     # ------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
         from rt.selftest import check_camera, check_hand, check_models, run_selftest
+        from rt.warmup import start_background_warmup, stop_children, wait_for
 
         t_wall0 = time.monotonic()
         boot0 = boottime_s()
         proc_start = process_start_boottime_s()
         events = self.events
-        if self.sim:
-            comps = _sil_components(self.cfg, self.opts, self.clock, self.rate, self.seed, events)
-            lead_ns = 5_000_000 if self.fast else 2_000_000
-        else:
-            comps = _real_components(self.cfg, self.opts, self.clock, self.rate, events)
-            lead_ns = 2_000_000
+        # cold numba cache: children compile the detector path from now on, forked before
+        # this process starts any thread (the emulator, the camera, ONNX Runtime's pools)
+        warm_children = start_background_warmup(int(self.cfg.camera.width) if self.sim else None)
+        try:
+            if self.sim:
+                comps = _sil_components(self.cfg, self.opts, self.clock, self.rate, self.seed, events)
+                lead_ns = 5_000_000 if self.fast else 2_000_000
+            else:
+                comps = _real_components(self.cfg, self.opts, self.clock, self.rate, events)
+                lead_ns = 2_000_000
+        except BaseException:
+            stop_children(warm_children)
+            raise
         self.comps = comps
         camera = comps["camera"]
         handlers_installed = False
@@ -1021,7 +1063,7 @@ class Session:
             sys.setswitchinterval(0.0005)
             jitter["switch_interval"] = "0.5 ms (was %.1f ms)" % (old_switch * 1e3)
             first_trial = pipe.begin_trial(0)  # the SIL world needs a scene before the camera runs
-            warm_s = pipe.warm_up()
+            warm_s = pipe.warm_up(warm_children)
             first_trial.t_start_ns = pipe.phase_since_ns = self.clock.now_ns()
             pipe.start_threads()
             if bool(self.cfg.loop.gc_freeze):  # everything start-up made is out of the collector's view
@@ -1035,7 +1077,17 @@ class Session:
             while not self._stop and (self.trials is None or index < self.trials):
                 tr = first_trial if index == 0 else pipe.begin_trial(index)
                 self._anchor(pipe, lead_ns)
-                pipe.loop.run()
+                if index == 0 and not pipe.detector.ready:
+                    # cold start: the loop commands the hand while the detector path compiles;
+                    # the first trial starts once the detector runs
+                    pipe.phase = "warming"
+                    pipe.events.log(self.clock.now_ns(), "startup.warming", pipe.loop.frames)
+                    pipe.loop.run()
+                    if pipe.phase == "warming":
+                        tr = first_trial = pipe.begin_trial(0)
+                        self._anchor(pipe, lead_ns)
+                if tr.outcome == "running":
+                    pipe.loop.run()
                 tr = pipe.finish_trial()
                 self.records.append(tr)
                 self.traces.append(pipe.last_trace)
@@ -1056,6 +1108,7 @@ class Session:
                     break
             if progress is not None:
                 progress.close()
+            wait_for(warm_children)  # a cold start that ended early: let them fill the cache
         finally:
             if pipe is not None:
                 pipe.notifier.stopping()
@@ -1066,6 +1119,7 @@ class Session:
                     if pipe.slot >= 0:
                         pipe.ring.release(pipe.slot)
                         pipe.slot = -1
+            stop_children(warm_children)  # a session that failed or was stopped while they ran
             release_gc_freeze()
             if handlers_installed:
                 for sig, h in old_handlers.items():
@@ -1079,7 +1133,17 @@ class Session:
             "session_to_ready_s": round(t_ready - t_wall0, 3),
             "warm_up_s": round(warm_s, 3),
             "numba_cache_dir": os.environ.get("NUMBA_CACHE_DIR", ""),
+            "warm_up_children": [c.job for c in warm_children],
+            "detector_deferred": pipe is not None and pipe.detector_path is not None,
+            "process_to_detector_ready_s": None,
+            "process_to_first_detection_s": None,
         }
+        if pipe is not None and proc_start is not None:
+            dp = pipe.detector_path
+            if dp is not None and dp.ready_boottime_s is not None:
+                startup["process_to_detector_ready_s"] = round(dp.ready_boottime_s - proc_start, 3)
+            if pipe.detector.first_result_boottime_s is not None:
+                startup["process_to_first_detection_s"] = round(pipe.detector.first_result_boottime_s - proc_start, 3)
         return self._report(pipe, jitter, selftest, startup, wall)
 
     def _anchor(self, pipe: Pipeline, lead_ns: int) -> None:

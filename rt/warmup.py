@@ -1,27 +1,32 @@
 """Parallel JIT warm-up for cold starts (empty numba cache).
 
-Compiling every numba kernel the session needs takes ~10 s of CPU on a small 2-core machine
-when the cache is empty (first start after install, or after an update). The kernels of the
-object-estimation path (support plane, k-means, PCA shape, box deprojection; ~6.5 s) are
-compiled by two child processes *while* the session compiles the loop's own kernels
-(renderer, marker tracker, intent, control; ~3.7 s):
+With an empty numba cache (first start after install, or after an update) the kernels of
+the object-estimation path (support plane, k-means, shape, box deprojection: about half of
+all compile time) are compiled by two child processes *while* the session compiles the
+loop's own kernels (renderer, marker tracker, intent, control):
 
-- ``python -m rt.warmup estimator`` runs ``ObjectEstimator.estimate`` once on a synthetic
-  depth frame (every kernel of the path, in pipeline order);
-- ``python -m rt.warmup shape`` compiles the largest kernel, ``object_shape_on_plane``
-  (~2.4 s), directly with the estimator's own buffers, so it is in the cache by the time
-  the first child reaches it (if it is not, that child compiles it itself: slower, never
-  wrong).
+- ``python -m rt.warmup estimator`` runs ``ObjectEstimator.estimate`` on two synthetic
+  depth frames, one per path of the estimator (support plane; plain k-means when no plane
+  is found), leaving out ``object_shape_on_plane``;
+- ``python -m rt.warmup shape`` compiles that largest kernel, ``object_shape_on_plane``,
+  directly with the estimator's own buffers (the same numba types, which a test checks).
 
-Their results land in the shared numba cache, from which the session then loads them. With a
-warm cache (the usual case) no child is started.
+Their results land in the shared numba cache. The session then runs
+``warm_object_estimator`` itself, which loads every kernel of both paths from the cache
+(or compiles what a failed child left out), so none is compiled later on the detector
+thread. With a warm cache (the usual case) no child is started.
 """
 
 from __future__ import annotations
 
 import os
+import signal
 import subprocess
 import sys
+import threading
+import time
+from collections.abc import Callable
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -37,11 +42,17 @@ def _detector_path_dispatchers() -> list:
     return [getattr(m, n) for m, n in names if hasattr(m, n)]
 
 
-def cache_is_cold() -> bool:
-    """True when a detector-path kernel has no numba cache index yet (numba internals,
-    guarded: any surprise counts as warm, i.e. no child)."""
+def _render_dispatchers() -> list:
+    from rt.sim import d455, render
+
+    return [render.raycast_kernel, render.to_camera_kernel, render.background_kernel, d455.sensor_kernel]
+
+
+def cache_is_cold(dispatchers: list | None = None) -> bool:
+    """True when one of ``dispatchers`` (default: the detector path's) has no numba cache
+    index yet (numba internals, guarded: any surprise counts as warm, i.e. no child)."""
     try:
-        for d in _detector_path_dispatchers():
+        for d in _detector_path_dispatchers() if dispatchers is None else dispatchers:
             index = d._cache._cache_file._index_path
             if not os.path.exists(index):
                 return True
@@ -50,17 +61,39 @@ def cache_is_cold() -> bool:
     return False
 
 
-def warm_object_estimator(width: int = 640, height: int = 480) -> None:
-    """Run ``ObjectEstimator.estimate`` once with the session's argument types."""
+def _estimator_frames(width: int, height: int) -> tuple[object, list[np.ndarray]]:
+    """Intrinsics and two synthetic depth frames: an object on a farther plane (the
+    support-plane path) and a flat wall (no plane under the box: the plain k-means path)."""
     from rt.camera.base import Intrinsics
-    from rt.perception.objects import ObjectEstimator
 
     intr = Intrinsics(width, height, 385.0, 385.0, width / 2, height / 2)
-    depth = np.full((height, width), 1200, dtype=np.uint16)
+    on_plane = np.full((height, width), 1200, dtype=np.uint16)
     yy, xx = np.mgrid[0:height, 0:width]
-    depth[(xx - 320) ** 2 + (yy - 240) ** 2 < 40**2] = 1000  # an object on a farther plane
-    est = ObjectEstimator()
-    est.estimate(depth, intr, (280.5, 200.5, 360.5, 280.5))
+    on_plane[(xx - width // 2) ** 2 + (yy - height // 2) ** 2 < 40**2] = 1000
+    wall = np.full((height, width), 1000, dtype=np.uint16)
+    return intr, [on_plane, wall]
+
+
+WARM_BOX = (280.5, 200.5, 360.5, 280.5)
+
+
+def warm_object_estimator(width: int = 640, height: int = 480, skip_shape_kernel: bool = False) -> None:
+    """Run ``ObjectEstimator.estimate`` with the session's argument types on both of its
+    paths (support plane, and plain k-means when no plane is found). ``skip_shape_kernel``:
+    leave ``object_shape_on_plane`` to the ``shape`` child running beside this one (its
+    outputs are not used here), so the two children never compile it both."""
+    import rt.perception.objects as objects
+
+    intr, frames = _estimator_frames(width, height)
+    est = objects.ObjectEstimator()
+    real = objects.object_shape_on_plane
+    if skip_shape_kernel:
+        objects.object_shape_on_plane = lambda *args: None
+    try:
+        for depth in frames:
+            est.estimate(depth, intr, WARM_BOX)
+    finally:
+        objects.object_shape_on_plane = real
 
 
 def warm_shape_kernel() -> None:
@@ -82,29 +115,197 @@ def warm_shape_kernel() -> None:
     )
 
 
-JOBS = {"estimator": warm_object_estimator, "shape": warm_shape_kernel}
+def warm_marker_tracker(width: int = 640, height: int = 480) -> None:
+    """Track a synthetic white marker 0.6 m away (every kernel of the marker tracker,
+    depth and deprojection included)."""
+    from rt.camera.base import Frame, Intrinsics
+    from rt.geometry.marker import MarkerTracker
+
+    intr = Intrinsics(width, height, 385.0, 385.0, width / 2, height / 2)
+    color = np.zeros((height, width, 3), np.uint8)
+    yy, xx = np.mgrid[0:height, 0:width]
+    color[(xx - width // 2) ** 2 + (yy - height // 2) ** 2 < 12**2] = 255
+    depth = np.full((height, width), 600, np.uint16)
+    MarkerTracker(width, height).update(Frame(0, 0.0, color, depth, intr))
 
 
-def start_background_warmup() -> list[subprocess.Popen]:
-    """Start the children that compile the detector-path kernels, if the cache is cold
-    (none when it is warm)."""
-    if not cache_is_cold():
+RENDER_PARTS = ("raycast", "frame")
+
+
+def warm_renderer(camera_width: int = 640, part: str = "all") -> None:
+    """Render one SIL frame with the session's buffers. ``part`` splits the renderer's
+    kernels between two children: ``raycast`` compiles the ray caster (the other kernels
+    are skipped: their outputs are not used) and the marker tracker; ``frame`` the
+    background, camera transform and D455 sensor model kernels; ``all`` everything."""
+    import rt.sim.render as render
+    import rt.sim.world as world_mod
+
+    def skip(*args: object) -> None:
+        return None
+
+    skipped = {"raycast": [(render, "background_kernel"), (render, "to_camera_kernel"), (world_mod, "sensor_kernel")],
+               "frame": [(render, "raycast_kernel")], "all": []}[part]
+    saved = [(m, n, getattr(m, n)) for m, n in skipped]
+    try:
+        for m, n in skipped:
+            setattr(m, n, skip)
+        world = world_mod.SimWorld(seed=0, camera_width=int(camera_width))
+        world.new_trial(0, 0.0)
+        world.render(0.5, 0)
+    finally:
+        for m, n, fn in saved:
+            setattr(m, n, fn)
+    if part in ("raycast", "all"):
+        warm_marker_tracker(world.intrinsics.width, world.intrinsics.height)
+
+
+JOBS = {"estimator": lambda: warm_object_estimator(skip_shape_kernel=True), "shape": warm_shape_kernel}
+DETECTOR_JOBS = ("estimator", "shape")  # what the detector path needs
+NICE = 19  # the detector-path children yield the CPU to the session (and to the renderer child)
+
+
+def _init_numba_target() -> None:
+    """Load numba's typing and lowering registries (~0.7 s, otherwise done by the first
+    compile or cache load of every process); guarded: numba internals."""
+    try:
+        from numba.core.registry import cpu_target
+
+        cpu_target.target_context.refresh()
+    except (ImportError, AttributeError):
+        pass
+
+
+class ForkedChild:
+    """A warm-up child made with ``os.fork``: it inherits the interpreter with numpy, numba
+    and the project already imported (a fresh ``python -m rt.warmup`` pays ~1 s of imports
+    and numba set-up first). Same ``poll`` / ``wait`` / ``kill`` as ``subprocess.Popen``."""
+
+    def __init__(self, job: str, fn: Callable[[], None], nice: int = 0) -> None:
+        self.job = job
+        self.returncode: int | None = None
+        pid = os.fork()
+        if pid == 0:  # pragma: no cover - the child (coverage does not follow a fork)
+            code = 1
+            try:
+                null = os.open(os.devnull, os.O_RDWR)
+                os.dup2(null, 1)
+                os.dup2(null, 2)
+                if nice:
+                    os.nice(nice)
+                fn()
+                code = 0
+            finally:
+                os._exit(code)
+        self.pid = pid
+
+    def poll(self) -> int | None:
+        if self.returncode is None:
+            pid, status = os.waitpid(self.pid, os.WNOHANG)
+            if pid == self.pid:
+                self.returncode = os.waitstatus_to_exitcode(status)
+        return self.returncode
+
+    def wait(self, timeout: float | None = None) -> int:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.poll() is None:
+            if deadline is not None and time.monotonic() >= deadline:
+                raise subprocess.TimeoutExpired(f"rt.warmup {self.job}", timeout)
+            time.sleep(0.01)
+        return int(self.returncode)
+
+    def kill(self) -> None:
+        if self.returncode is None:
+            try:
+                os.kill(self.pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+
+
+class SpawnedChild(subprocess.Popen):
+    """A warm-up child started as ``python -m rt.warmup JOB`` (no ``os.fork``, or threads
+    already running)."""
+
+    def __init__(self, job: str, nice: int = 0) -> None:
+        self.job = job
+        root = str(Path(__file__).resolve().parents[1])
+        pre = (lambda: os.nice(nice)) if nice and hasattr(os, "nice") else None
+        super().__init__([sys.executable, "-m", "rt.warmup", job], cwd=root, stdout=subprocess.DEVNULL,
+                         stderr=subprocess.DEVNULL, preexec_fn=pre)
+
+
+Child = ForkedChild | SpawnedChild
+
+
+def start_background_warmup(sil_camera_width: int | None = None) -> list[Child]:
+    """Start the children that compile, with an empty numba cache, the detector path's
+    kernels (``estimator`` and ``shape``, at nice +19) and, for a SIL session
+    (``sil_camera_width``), the renderer's (``render-raycast``, ``render-frame``); none
+    when the cache is warm.
+
+    Forked while the process has a single thread (the session calls this before it starts
+    any); otherwise, or without ``os.fork``, fresh ``python -m rt.warmup JOB`` processes
+    (no renderer children then: the session compiles the renderer itself)."""
+    jobs: list[tuple[str, Callable[[], None], int]] = []
+    if cache_is_cold():
+        jobs += [(job, JOBS[job], NICE) for job in DETECTOR_JOBS]
+    fork = hasattr(os, "fork") and threading.active_count() == 1
+    if fork and sil_camera_width is not None and cache_is_cold(_render_dispatchers()):
+        width = int(sil_camera_width)
+        jobs[:0] = [(f"render-{part}", partial(warm_renderer, width, part), 0) for part in RENDER_PARTS]
+    if not jobs:
         return []
-    root = str(Path(__file__).resolve().parents[1])
-    return [
-        subprocess.Popen([sys.executable, "-m", "rt.warmup", job], cwd=root,
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        for job in JOBS
-    ]
+    if fork:
+        _init_numba_target()  # once here, not once per child (the session needs it anyway)
+        return [ForkedChild(job, fn, nice) for job, fn, nice in jobs]
+    return [SpawnedChild(job, nice) for job, _, nice in jobs]
 
 
-def wait_for(children: list[subprocess.Popen], timeout_s: float = 120.0) -> None:
+def split_children(children: list[Child]) -> tuple[list[Child], list[Child]]:
+    """(the renderer's children, the detector path's children)."""
+    render = [c for c in children if c.job.startswith("render")]
+    return render, [c for c in children if c not in render]
+
+
+class DeferredDetectorPath:
+    """Gate of the detector thread while the detector path's children still compile (cold
+    cache, real-time session): the loop already runs, the detector waits. ``ready()``
+    (called on the detector thread) turns True once the children have exited and
+    ``warm_object_estimator`` has loaded their kernels from the cache (or compiled what a
+    failed child left out)."""
+
+    def __init__(self, children: list[Child]) -> None:
+        self.children = children
+        self.is_ready = False
+        self.ready_boottime_s: float | None = None
+
+    def ready(self) -> bool:
+        if self.is_ready:
+            return True
+        if any(c.poll() is None for c in self.children):
+            return False
+        warm_object_estimator()
+        from rt.hand_io import boottime_s
+
+        self.ready_boottime_s = boottime_s()
+        self.is_ready = True
+        return True
+
+
+def wait_for(children: list[Child], timeout_s: float = 120.0) -> None:
     """Wait for the warm-up children; one that is still running after ``timeout_s`` is
     killed (the session then compiles what is missing itself)."""
     for child in children:
         try:
             child.wait(timeout_s)
         except subprocess.TimeoutExpired:
+            child.kill()
+            child.wait()
+
+
+def stop_children(children: list[Child]) -> None:
+    """Kill and reap the children still running (a session that failed while they ran)."""
+    for child in children:
+        if child.poll() is None:
             child.kill()
             child.wait()
 

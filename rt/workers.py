@@ -27,6 +27,7 @@ from rt.clock import Clock
 from rt.errors import CameraEndOfStream, CameraError, ProsthandError
 from rt.events import EventLog
 from rt.frame_ring import FrameRing
+from rt.hand_io import boottime_s
 from rt.prealloc import committed
 
 
@@ -179,6 +180,11 @@ class DetectorWorker:
         self.last_run_ns: int | None = None
         self.cost_ns = committed(log_capacity, dtype=np.int64)  # wall time per run
         self.log_capacity = log_capacity
+        # gate: while it returns False the thread does not run (cold start: the detector
+        # path still compiles in the warm-up children); ``ready`` once it returned True
+        self.gate: Callable[[], bool] | None = None
+        self.ready = True
+        self.first_result_boottime_s: float | None = None
 
     # -- results ---------------------------------------------------------------------------
     def latest(self) -> DetectorResult | None:
@@ -211,6 +217,7 @@ class DetectorWorker:
         self.runs += 1
         if self.first_run_ns is None:
             self.first_run_ns = done
+            self.first_result_boottime_s = boottime_s()
         self.last_run_ns = done
         return True
 
@@ -238,6 +245,13 @@ class DetectorWorker:
     def _run(self) -> None:
         next_due = time.monotonic_ns()
         while self._running:
+            if not self.ready:
+                if self.gate is not None and not self.gate():
+                    time.sleep(0.05)
+                    continue
+                self.ready = True
+                self.events.log(self.clock.now_ns(), "startup.detector_ready")
+                next_due = time.monotonic_ns()
             now = time.monotonic_ns()
             if now < next_due:
                 time.sleep((next_due - now) * 1e-9)
@@ -249,6 +263,12 @@ class DetectorWorker:
             now = time.monotonic_ns()
             if next_due < now:
                 next_due = now + self.period_ns - (now - next_due) % self.period_ns
+
+    def hold_until(self, gate: Callable[[], bool]) -> None:
+        """Keep the thread from running until ``gate()`` returns True (it is called on the
+        detector thread, every 50 ms)."""
+        self.gate = gate
+        self.ready = False
 
     def start(self) -> None:
         if self.lockstep or self._thread is not None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 
@@ -17,6 +18,17 @@ from rt.geometry.depth_window import depth_window, depth_window_np, window_half_
 from rt.geometry.kmeans import kmeans2, kmeans2_np, select_label
 from rt.geometry.marker import largest_blob, largest_blob_np, marker_mask, marker_mask_np
 from rt.geometry.object_shape import _percentile, _select, object_shape, object_shape_np
+
+
+@numba.njit(cache=False)
+def _select_py(a: np.ndarray, n: int, k: int) -> float:  # the helpers have no Python entry point
+    return _select(a, n, k)
+
+
+@numba.njit(cache=False)
+def _percentile_py(a: np.ndarray, n: int, q: float) -> float:
+    return _percentile(a, n, q)
+
 
 K = np.array([385.0, 384.0, 321.5, 239.25])
 
@@ -143,9 +155,9 @@ def test_select_and_percentile_match_numpy() -> None:
         x = rng.normal(size=n)
         x[: n // 3] = np.round(x[: n // 3], 1)  # ties
         for k in {0, n // 2, n - 1}:
-            assert _select(x.copy(), n, k) == np.sort(x)[k]
+            assert _select_py(x.copy(), n, k) == np.sort(x)[k]
         for q in [0.0, 2.0, 50.0, 97.5, 100.0]:
-            assert _percentile(x.copy(), n, q) == pytest.approx(np.percentile(x, q), rel=1e-12, abs=1e-15)
+            assert _percentile_py(x.copy(), n, q) == pytest.approx(np.percentile(x, q), rel=1e-12, abs=1e-15)
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -3,6 +3,7 @@ against their numpy references, and on constructed clouds with a known answer.""
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 import pytest
 
@@ -21,6 +22,11 @@ from rt.geometry.support_plane import (
     split_gap,
     split_gap_np,
 )
+
+
+@numba.njit(cache=False)
+def _extents_py(points, n, step, ox, oy, oz, ax, ay, az, lo, hi, scratch, tails, out):  # noqa: ANN001, ANN202
+    _extents(points, n, step, ox, oy, oz, ax, ay, az, lo, hi, scratch, tails, out)  # the helper has no Python entry point
 
 K = np.array([385.0, 385.0, 320.0, 240.0])
 PITCH = 0.6
@@ -153,7 +159,7 @@ def test_extents_tails_equal_percentiles(seed: int) -> None:
     o = rng.normal(size=3)
     out = np.zeros(2)
     for lo, hi, step in [(0.5, 99.5, 1), (2.0, 98.0, 1), (0.0, 100.0, 3), (10.0, 90.0, 2), (40.0, 60.0, 1)]:
-        _extents(pts, n, step, o[0], o[1], o[2], a[0], a[1], a[2], lo, hi, np.zeros(n), np.zeros((2, TAIL)), out)
+        _extents_py(pts, n, step, o[0], o[1], o[2], a[0], a[1], a[2], lo, hi, np.zeros(n), np.zeros((2, TAIL)), out)
         s = (pts[::step] - o) @ a
         np.testing.assert_allclose(out, np.percentile(s, [lo, hi]), atol=1e-12)
 

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import subprocess
+import time
 from typing import Any
 
 import numba
@@ -31,6 +33,18 @@ def test_shape_child_compiles_the_signature_estimate_uses(monkeypatch: pytest.Mo
     assert seen_by_child == seen_by_estimate  # same numba types: the child's cache entry is the one used
 
 
+def test_estimator_child_covers_both_paths_and_leaves_the_shape_kernel(monkeypatch: pytest.MonkeyPatch) -> None:
+    on_plane: list[tuple[Any, ...]] = []
+    plain: list[tuple[Any, ...]] = []
+    monkeypatch.setattr(objects, "object_shape_on_plane", _recorder(on_plane))
+    monkeypatch.setattr(objects, "object_shape", _recorder(plain))
+    recorder = objects.object_shape_on_plane
+    warmup.warm_object_estimator(skip_shape_kernel=True)
+    assert on_plane == [], "left to the shape child"
+    assert len(plain) == 1, "the wall frame must take the plain k-means path"
+    assert objects.object_shape_on_plane is recorder, "restored after the run"
+
+
 def test_no_children_with_a_warm_cache(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(warmup, "cache_is_cold", lambda: False)
     assert warmup.start_background_warmup() == []
@@ -40,3 +54,75 @@ def test_no_children_with_a_warm_cache(monkeypatch: pytest.MonkeyPatch) -> None:
 def test_every_job_is_a_known_child() -> None:
     assert set(warmup.JOBS) == {"estimator", "shape"}
     assert all(callable(fn) for fn in warmup.JOBS.values())
+
+
+def test_forked_child_runs_its_job_and_reports_its_exit(tmp_path) -> None:
+    mark = tmp_path / "ran"
+    child = warmup.ForkedChild("t", lambda: mark.write_text("yes"))
+    assert child.wait(10.0) == 0 and mark.read_text() == "yes"
+
+    def fail() -> None:
+        raise RuntimeError("compile failed")
+
+    assert warmup.ForkedChild("f", fail).wait(10.0) == 1  # an error in the job is its exit code
+
+
+def test_forked_child_wait_times_out_and_kill_reaps(tmp_path) -> None:
+    child = warmup.ForkedChild("slow", lambda: time.sleep(30))
+    with pytest.raises(subprocess.TimeoutExpired):
+        child.wait(0.1)
+    warmup.stop_children([child])
+    assert child.returncode is not None and child.returncode < 0  # killed
+
+
+def test_deferred_detector_path_is_ready_once_the_children_exit(monkeypatch: pytest.MonkeyPatch) -> None:
+    loaded: list[int] = []
+    monkeypatch.setattr(warmup, "warm_object_estimator", lambda: loaded.append(1))
+    child = warmup.ForkedChild("estimator", lambda: time.sleep(0.3))
+    gate = warmup.DeferredDetectorPath([child])
+    assert not gate.ready() and loaded == []
+    child.wait(10.0)
+    assert gate.ready() and loaded == [1] and gate.ready_boottime_s is not None
+    assert gate.ready() and loaded == [1]  # loaded once
+
+
+def test_renderer_children_split_the_kernels_of_one_render(monkeypatch: pytest.MonkeyPatch) -> None:
+    import rt.sim.render as render
+    import rt.sim.world as world_mod
+
+    kernels = [(render, "background_kernel"), (render, "to_camera_kernel"), (render, "raycast_kernel"),
+               (world_mod, "sensor_kernel")]
+    seen: dict[str, list[str]] = {}
+    monkeypatch.setattr(warmup, "warm_marker_tracker", lambda w, h: None)
+    for part in (*warmup.RENDER_PARTS, "all"):
+        calls: list[str] = []
+        for m, n in kernels:
+            monkeypatch.setattr(m, n, (lambda name, out: (lambda *a: out.append(name)))(n, calls))
+        warmup.warm_renderer(640, part)
+        seen[part] = calls
+        for m, n in kernels:  # the skipped kernels are put back
+            assert getattr(m, n).__name__ == "<lambda>"
+    assert seen["raycast"] == ["raycast_kernel"]
+    assert sorted(seen["frame"]) == ["background_kernel", "sensor_kernel", "to_camera_kernel"]
+    assert sorted(seen["raycast"] + seen["frame"]) == sorted(seen["all"])  # together: every kernel, once
+
+
+def test_cold_start_forks_renderer_and_detector_children(monkeypatch: pytest.MonkeyPatch) -> None:
+    made: list[tuple[str, int]] = []
+
+    class Rec:
+        def __init__(self, job, fn, nice=0):  # noqa: ANN001
+            made.append((job, nice))
+            self.job = job
+
+    monkeypatch.setattr(warmup, "ForkedChild", Rec)
+    monkeypatch.setattr(warmup, "cache_is_cold", lambda dispatchers=None: True)
+    monkeypatch.setattr(warmup.threading, "active_count", lambda: 1)
+    children = warmup.start_background_warmup(sil_camera_width=640)
+    assert made == [("render-raycast", 0), ("render-frame", 0), ("estimator", warmup.NICE), ("shape", warmup.NICE)]
+    render, detector = warmup.split_children(children)
+    assert [c.job for c in render] == ["render-raycast", "render-frame"]
+    assert [c.job for c in detector] == ["estimator", "shape"]
+    made.clear()
+    warmup.start_background_warmup(sil_camera_width=None)  # a real session: no renderer
+    assert [j for j, _ in made] == ["estimator", "shape"]

@@ -112,3 +112,31 @@ def test_detector_thread_publishes_results_and_counts_errors():
         det.stop()
     assert det.errors == 1 and det.events.kinds()[0] == "detector.error"
     assert det.latest() is not None and det.latest().value == 2
+
+
+def test_detector_thread_is_held_until_its_gate_opens():
+    clock = MonotonicClock()
+    ring = FrameRing(3, 4, 8)
+    gate = {"open": False, "asked": 0}
+
+    def ready() -> bool:
+        gate["asked"] += 1
+        return gate["open"]
+
+    det = DetectorWorker(lambda frame: frame.index, ring, clock, rate_hz=50.0)
+    det.hold_until(ready)
+    assert not det.ready
+    ring.put(Frame(0, 0.0, np.zeros((4, 8, 3), np.uint8), np.zeros((4, 8), np.uint16), INTR), clock.now_ns(), clock.now_ns())
+    det.start()
+    try:
+        clock.sleep_ns(200_000_000)
+        assert det.latest() is None and det.runs == 0 and gate["asked"] >= 2  # held, asking every 50 ms
+        gate["open"] = True
+        deadline = clock.now_ns() + 2_000_000_000
+        while det.latest() is None and clock.now_ns() < deadline:
+            clock.sleep_ns(5_000_000)
+    finally:
+        det.stop()
+    assert det.ready and det.latest() is not None and det.latest().value == 0
+    assert det.events.kinds()[0] == "startup.detector_ready"
+    assert det.first_result_boottime_s is not None

@@ -2,9 +2,10 @@
 
 Prints one table (and ``--json``: the same numbers as one JSON object):
 
-- cold start: ``prosthand run --sim --trials 1 --exit-after-first-command`` with an EMPTY
+- cold start: ``prosthand run --sim --trials 1 --exit-after-first-detection`` with an EMPTY
   numba cache (``NUMBA_CACHE_DIR`` = a new temp folder): process start -> first command
-  written to the (emulated) hand's bus; target <= 10 s;
+  written to the (emulated) hand's bus, target <= 10 s; and process start -> the detector's
+  first result (a cold start runs the loop while the detector path still compiles);
 - warm start: the same command again with that (now filled) cache; target <= 3 s;
 - soak: ``prosthand profile --sim --frames MINUTES*60*RATE --json`` in a child process:
   deadline misses (target 0), frame-to-command p50/p99 (target p99 <= 20 ms), detector
@@ -41,7 +42,7 @@ def start_time(cache_dir: str, env_extra: dict[str, str] | None = None) -> dict:
     env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir, **(env_extra or {})}
     t = time.monotonic()
     proc = subprocess.run(
-        [*PROSTHAND, "run", "--sim", "--trials", "1", "--exit-after-first-command", "--no-progress", "--json",
+        [*PROSTHAND, "run", "--sim", "--trials", "1", "--exit-after-first-detection", "--no-progress", "--json",
          "--no-plots"],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
     )
@@ -50,7 +51,9 @@ def start_time(cache_dir: str, env_extra: dict[str, str] | None = None) -> dict:
         raise RuntimeError(f"start-up run failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
     rep = _last_json(proc.stdout)
     st = rep["startup"]
-    return {"first_command_s": st["process_to_first_command_s"], "warm_up_s": st["warm_up_s"], "process_wall_s": round(wall, 3)}
+    return {"first_command_s": st["process_to_first_command_s"], "first_detection_s": st["process_to_first_detection_s"],
+            "detector_deferred": st["detector_deferred"], "children": st["warm_up_children"],
+            "warm_up_s": st["warm_up_s"], "process_wall_s": round(wall, 3)}
 
 
 def rss_mb(pid: int) -> float | None:
@@ -92,6 +95,14 @@ def soak(minutes: float, rate: int, seed: int, config: str | None) -> dict:
     doc["rss_mb_start"] = round(after[0], 1) if after else None
     doc["rss_mb_end"] = round(after[-1], 1) if after else None
     doc["rss_mb_max"] = round(max(v for _, v in samples), 1) if samples else None
+    # the curve: the first sample at or after each whole minute (growth that levels off is
+    # warm-up; growth that keeps its slope is a leak)
+    by_minute = []
+    for m in range(1, int(minutes) + 1):
+        later = [v for t, v in samples if t >= 60.0 * m]
+        if later:
+            by_minute.append(round(later[0], 1))
+    doc["rss_mb_by_minute"] = by_minute
     return doc
 
 
@@ -143,11 +154,16 @@ def main(argv: list[str] | None = None) -> int:
         ("frame time p99", f"{s['frame_ms']['p99_ms']:.2f} ms", f"< {s['budget_ms']:.1f} ms"),
         ("detector rate", f"{det['rate_hz_achieved']} Hz (config {det['rate_hz_config']:g} Hz)", ""),
         ("RSS start / end / max", f"{s['rss_mb_start']} / {s['rss_mb_end']} / {s['rss_mb_max']} MB", "no growth"),
+        ("RSS by minute", " ".join(str(v) for v in s["rss_mb_by_minute"]) + " MB", ""),
         ("jitter", "; ".join(f"{k}: {v}" for k, v in s["jitter"].items() if k != "idle_gc"), ""),
     ]
     if "cold_start" in result:
-        rows.insert(1, ("cold start (empty numba cache)", f"{result['cold_start']['first_command_s']} s", "<= 10 s"))
-        rows.insert(2, ("warm start", f"{result['warm_start']['first_command_s']} s", "<= 3 s"))
+        c, w_ = result["cold_start"], result["warm_start"]
+        rows.insert(1, ("cold start (empty numba cache)", f"{c['first_command_s']} s to the first command", "<= 10 s"))
+        rows.insert(2, ("  detector running", f"{c['first_detection_s']} s to its first result"
+                        + (" (deferred while the detector path compiled)" if c["detector_deferred"] else ""), ""))
+        rows.insert(3, ("warm start", f"{w_['first_command_s']} s to the first command", "<= 3 s"))
+        rows.insert(4, ("  detector running", f"{w_['first_detection_s']} s to its first result", ""))
     w = max(len(r[0]) for r in rows)
     for name, value, target in rows:
         print(f"{name:<{w}}  {value:<60}  {('target ' + target) if target else ''}")

@@ -58,6 +58,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print report.json to stdout at the end")
     p.add_argument("--exit-after-first-command", action="store_true",
                    help="start-up measurement: stop once the first command reached the hand")
+    p.add_argument("--exit-after-first-detection", action="store_true",
+                   help="start-up measurement: stop once the hand was commanded and the detector gave its first "
+                        "result (a cold start defers the detector: startup.process_to_first_detection_s)")
     p.set_defaults(func=run)
 
 
@@ -88,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
         sim=args.sim, fast=args.fast, trials=args.trials, rate_hz=args.rate, seed=args.seed,
         report_dir=args.report, stall_ms=args.inject_stall_ms, stall_every=args.every,
         stall_stage=args.inject_stage, layout=args.layout, max_trial_s=args.max_trial_s,
-        exit_after_first_command=args.exit_after_first_command, progress=not args.no_progress and not args.json,
+        exit_after_first_command=args.exit_after_first_command,
+        exit_after_first_detection=args.exit_after_first_detection, progress=not args.no_progress and not args.json,
         forced_sim_reason=forced,
     )
     session = Session(cfg, opts, out=sys.stderr if args.json else sys.stdout)

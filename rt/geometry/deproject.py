@@ -12,13 +12,14 @@ aligned to reports near-zero coefficients).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from rt.jit import helper, kernel
 
 # ---------------------------------------------------------------------------- eq. 1
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def deproject_pixel(u: float, v: float, z: float, k: np.ndarray, out: np.ndarray) -> None:
     """Eq. 1 for one pixel: writes (x, y, z) into ``out[0:3]``."""
     out[0] = (u - k[2]) / k[0] * z
@@ -34,7 +35,7 @@ def deproject_pixel_np(u: float, v: float, z: float, k: np.ndarray) -> np.ndarra
 # ------------------------------------------------------------- robust depth sample
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _insertion_sort(a: np.ndarray, n: int) -> None:
     for i in range(1, n):
         x = a[i]
@@ -45,7 +46,7 @@ def _insertion_sort(a: np.ndarray, n: int) -> None:
         a[j + 1] = x
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _median_sorted(a: np.ndarray, lo: int, hi: int) -> float:
     """Median of the sorted slice a[lo:hi] (hi > lo), as np.median defines it."""
     n = hi - lo
@@ -55,7 +56,7 @@ def _median_sorted(a: np.ndarray, lo: int, hi: int) -> float:
     return 0.5 * (a[mid - 1] + a[mid])
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def robust_depth(
     depth: np.ndarray,
     depth_scale: float,
@@ -100,8 +101,8 @@ def robust_depth(
     if n < min_valid or n == 0:
         return np.nan
     _insertion_sort(scratch, n)
-    m0 = _median_sorted(scratch, 0, n)
-    lo = 0
+    lo = np.int64(0)  # not the literal 0: one compiled signature of _median_sorted
+    m0 = _median_sorted(scratch, lo, n)
     while m0 - scratch[lo] > outlier_m:  # same test as |z - m0| <= outlier_m
         lo += 1
     hi = n
@@ -147,7 +148,7 @@ def robust_depth_np(
 # ------------------------------------------------------- box region -> point cloud
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def deproject_box(
     depth: np.ndarray,
     depth_scale: float,

@@ -9,8 +9,9 @@ width of the detection box at the centre depth.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
+
+from rt.jit import kernel
 
 
 def window_half_depth(box_width_px: float, z_center: float, fx: float, factor: float = 2.0) -> float:
@@ -18,7 +19,7 @@ def window_half_depth(box_width_px: float, z_center: float, fx: float, factor: f
     return 0.5 * factor * box_width_px * z_center / fx
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def depth_window(
     points: np.ndarray, n: int, z_center: float, half_depth: float, out: np.ndarray
 ) -> int:

@@ -24,8 +24,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
+
+from rt.jit import helper, kernel
 
 PALM_POINTS = (0, 5, 9, 13, 17)
 # (MCP, tip) per finger in alpha order: pinky, ring, middle, index
@@ -33,7 +34,7 @@ FINGERS = ((17, 20), (13, 16), (9, 12), (5, 8))
 DOF_NAMES = ("pinky", "ring", "middle", "index", "thumb_bend", "thumb_rotation")
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _smallest_eigvec(c: np.ndarray, fallback: np.ndarray, out: np.ndarray) -> None:
     """Unit eigenvector of the smallest eigenvalue of the symmetric 3x3 ``c`` (into ``out``)."""
     p1 = c[0, 1] * c[0, 1] + c[0, 2] * c[0, 2] + c[1, 2] * c[1, 2]
@@ -102,7 +103,7 @@ def _smallest_eigvec(c: np.ndarray, fallback: np.ndarray, out: np.ndarray) -> No
     out[2] *= s
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _unit_dot(ax: float, ay: float, az: float, bx: float, by: float, bz: float) -> float:
     na = math.sqrt(ax * ax + ay * ay + az * az)
     nb = math.sqrt(bx * bx + by * by + bz * bz)
@@ -112,7 +113,7 @@ def _unit_dot(ax: float, ay: float, az: float, bx: float, by: float, bz: float) 
     return min(1.0, max(-1.0, d))
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def alpha_kernel(kp: np.ndarray, right_hand: bool, scratch: np.ndarray, out: np.ndarray) -> None:
     """alpha [6] (radians) of keypoints ``kp`` [21, 3] into ``out``.
 

@@ -10,11 +10,12 @@ The object is the cluster whose final centroid is nearer to ``ref`` (cluster 0 o
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from rt.jit import kernel
 
-@numba.njit(cache=True, nogil=True)
+
+@kernel
 def kmeans2(
     points: np.ndarray,
     n: int,
@@ -125,7 +126,7 @@ def kmeans2_np(points: np.ndarray, n: int, ref: np.ndarray, iters: int) -> tuple
     return labels, c, int(dref[1] < dref[0])
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def select_label(points: np.ndarray, n: int, labels: np.ndarray, label: int, out: np.ndarray) -> int:
     """Copy the points of ``points[:n]`` whose label is ``label`` into ``out``; returns how
     many (``out`` may be ``points`` itself)."""

@@ -13,17 +13,17 @@ If nothing is found inside a partial ROI, the whole image is searched in the sam
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from rt.camera.base import Frame, Intrinsics
 from rt.errors import InputError
 from rt.geometry.deproject import deproject_pixel, robust_depth
+from rt.jit import helper, kernel
 
 # ------------------------------------------------------------------------ kernels
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def marker_mask(
     bgr: np.ndarray, x0: int, y0: int, x1: int, y1: int, v_min: int, sat_max: int, mask: np.ndarray
 ) -> int:
@@ -53,7 +53,7 @@ def marker_mask_np(bgr: np.ndarray, x0: int, y0: int, x1: int, y1: int, v_min: i
     return ((lo >= v_min) & (hi - lo <= sat_max)).astype(np.uint8)
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _find(parent: np.ndarray, x: int) -> int:
     while parent[x] != x:
         parent[x] = parent[parent[x]]
@@ -61,10 +61,10 @@ def _find(parent: np.ndarray, x: int) -> int:
     return x
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _union(parent: np.ndarray, a: int, b: int) -> int:
-    ra = _find(parent, a)
-    rb = _find(parent, b)
+    ra = _find(parent, np.int64(a))  # int64 arguments: one compiled signature of _find
+    rb = _find(parent, np.int64(b))
     if ra < rb:
         parent[rb] = ra
         return ra
@@ -73,7 +73,7 @@ def _union(parent: np.ndarray, a: int, b: int) -> int:
     return rb
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def largest_blob(
     mask: np.ndarray,
     x0: int,
@@ -126,7 +126,7 @@ def largest_blob(
         for c in range(x0, x1):
             lab = labels[r, c]
             if lab > 0:
-                root = _find(parent, lab)
+                root = _find(parent, np.int64(lab))
                 stats[root, 0] += 1.0
                 stats[root, 1] += c
                 stats[root, 2] += r

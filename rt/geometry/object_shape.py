@@ -16,11 +16,12 @@ direction is that of the visible surface, not the full object depth.
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
+from rt.jit import helper, kernel
 
-@numba.njit(cache=True, nogil=True)
+
+@helper
 def _jacobi_eig3(a: np.ndarray, v: np.ndarray) -> None:
     """Eigen-decompose the symmetric 3x3 ``a`` in place (cyclic Jacobi): on return the
     eigenvalues are on a's diagonal and the eigenvectors are v's columns."""
@@ -65,7 +66,7 @@ def _jacobi_eig3(a: np.ndarray, v: np.ndarray) -> None:
                 v[k, q] = s * vkp + c * vkq
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _select(a: np.ndarray, n: int, k: int) -> float:
     """k-th smallest of a[:n] (0-based), partially reordering a in place (quickselect)."""
     lo = 0
@@ -104,7 +105,7 @@ def _select(a: np.ndarray, n: int, k: int) -> float:
     return a[k]
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _percentile(a: np.ndarray, n: int, q: float) -> float:
     """Percentile q (0..100) of a[:n], linear interpolation; reorders a."""
     rank = q / 100.0 * (n - 1)
@@ -120,7 +121,7 @@ def _percentile(a: np.ndarray, n: int, q: float) -> float:
     return lo + (hi - lo) * frac
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _covariance3(points: np.ndarray, n: int, nx: float, ny: float, nz: float, d: float, tol: float,
                  min_count: int, work: np.ndarray, mean: np.ndarray) -> int:
     """Mean (into ``mean[3]``) and covariance (into ``work[3, 3]``, divided by the count) of
@@ -174,7 +175,7 @@ def _covariance3(points: np.ndarray, n: int, nx: float, ny: float, nz: float, d:
     return c
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def object_shape(
     points: np.ndarray,
     n: int,
@@ -196,7 +197,7 @@ def object_shape(
             axes[j, i] = 0.0
     if n == 0:
         return 0
-    _covariance3(points, n, 0.0, 0.0, 0.0, 0.0, -1.0, 1, work, position)  # all points; position = centroid
+    _covariance3(points, n, 0.0, 0.0, 0.0, 0.0, -1.0, np.int64(1), work, position)  # all points; position = centroid
     m0 = position[0]
     m1 = position[1]
     m2 = position[2]
@@ -269,7 +270,7 @@ def object_shape_np(
     return position, hi - lo, axes
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def complete_hidden_depth(position: np.ndarray, size: np.ndarray, axes: np.ndarray, min_ratio: float) -> float:
     """Convex-object completion of a visible-surface box (no support plane known).
 

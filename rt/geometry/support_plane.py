@@ -29,22 +29,22 @@ positive toward the camera, i.e. above the table).
 
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from rt.geometry.object_shape import _covariance3, _jacobi_eig3, _percentile
+from rt.jit import helper, kernel
 
 _LCG_A = 6364136223846793005
 _LCG_C = 1442695040888963407
 _MASK = (1 << 64) - 1
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _lcg(s: np.uint64) -> np.uint64:
     return s * np.uint64(_LCG_A) + np.uint64(_LCG_C)
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _d2(points: np.ndarray, i: int, j: int) -> float:
     a = points[j, 0] - points[i, 0]
     b = points[j, 1] - points[i, 1]
@@ -52,11 +52,11 @@ def _d2(points: np.ndarray, i: int, j: int) -> float:
     return a * a + b * b + c * c
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _refine(points: np.ndarray, n: int, tol: float, plane: np.ndarray, work: np.ndarray, vec: np.ndarray) -> int:
     """Least-squares plane through the inliers of ``plane``; returns their count (plane
     left unchanged when fewer than 3)."""
-    c = _covariance3(points, n, plane[0], plane[1], plane[2], plane[3], tol, 3, work, vec[0])
+    c = _covariance3(points, n, plane[0], plane[1], plane[2], plane[3], tol, np.int64(3), work, vec[0])
     if c < 3:
         return c
     m0 = vec[0, 0]  # the inliers' centroid (vec's first row, before the eigenvectors overwrite it)
@@ -85,7 +85,7 @@ def _refine(points: np.ndarray, n: int, tol: float, plane: np.ndarray, work: np.
     return c
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def fit_support_plane(
     points: np.ndarray,
     n: int,
@@ -189,7 +189,7 @@ def fit_support_plane(
     return int(stats[0])
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _count(points: np.ndarray, n: int, tol: float, plane: np.ndarray, stats: np.ndarray) -> None:
     inl = 0
     beh = 0
@@ -203,7 +203,7 @@ def _count(points: np.ndarray, n: int, tol: float, plane: np.ndarray, stats: np.
     stats[1] = beh
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _on_border(points: np.ndarray, i: int, k: np.ndarray, box: np.ndarray) -> bool:
     """Whether point i projects into the border ring of the box: ``box = [x0, y0, x1, y1,
     ring_frac]``; the ring is ``ring_frac`` of the box's width (height) wide."""
@@ -300,7 +300,7 @@ def fit_support_plane_np(
     return np.array([nv[0], nv[1], nv[2], d]), inl_n, beh_n
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def above_plane(points: np.ndarray, n: int, plane: np.ndarray, tol: float, out: np.ndarray) -> int:
     """Copy the points of ``points[:n]`` with ``h > tol`` into ``out`` (order kept; ``out``
     may be ``points``); returns how many."""
@@ -325,7 +325,7 @@ def above_plane_np(points: np.ndarray, n: int, plane: np.ndarray, tol: float) ->
 # -------------------------------------------------------------- k-means split gap
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def split_gap(points: np.ndarray, n: int, labels: np.ndarray, centroids: np.ndarray) -> float:
     """Width (metres) of the empty slab between the two k-means clusters, measured along
     the line through their centroids: ``min_{label 1} s - max_{label 0} s`` with
@@ -375,7 +375,7 @@ def split_gap_np(points: np.ndarray, n: int, labels: np.ndarray, centroids: np.n
 TAIL = 64  # order statistics kept per tail by _extents (more: quickselect); tails buffer [2, TAIL]
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _extents(points: np.ndarray, n: int, step: int, ox: float, oy: float, oz: float, ax: float, ay: float, az: float,
              lo_pct: float, hi_pct: float, scratch: np.ndarray, tails: np.ndarray, out: np.ndarray) -> None:
     """out[0:2] = lo, hi percentiles (numpy's linear method) of (p - o) . a over every
@@ -437,7 +437,7 @@ def _extents(points: np.ndarray, n: int, step: int, ox: float, oy: float, oz: fl
     out[1] = a + (b - a) * (rhi - ihi)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def object_shape_on_plane(
     points: np.ndarray,
     n: int,
@@ -556,8 +556,9 @@ def object_shape_on_plane(
     position[0] = q0x
     position[1] = q0y
     position[2] = q0z
+    one = np.int64(1)  # not the literal 1: one compiled signature of _extents
     for r in range(2):
-        _extents(points, n, 1, q0x, q0y, q0z, axes[r, 0], axes[r, 1], axes[r, 2], foot_lo_pct, foot_hi_pct, scratch, tails,
+        _extents(points, n, one, q0x, q0y, q0z, axes[r, 0], axes[r, 1], axes[r, 2], foot_lo_pct, foot_hi_pct, scratch, tails,
                  ext)
         size[r] = ext[1] - ext[0]
         mid = 0.5 * (ext[0] + ext[1])
@@ -681,7 +682,7 @@ def object_shape_on_plane_np(
 # ------------------------------------------------------------ isolated-point filter
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def run_filter(points: np.ndarray, n: int, radius: float, min_run: int, out: np.ndarray) -> int:
     """Drop isolated points: ``points[:n]`` is in image row-major order (as
     ``deproject_box`` writes it), so neighbouring pixels are neighbours in the array.

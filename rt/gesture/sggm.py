@@ -31,12 +31,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
 
-import numba
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
 from rt.errors import InputError
 from rt.gesture.demo_io import Demonstration
+from rt.jit import kernel
 from rt.metrics import r2_score
 from rt.metrics import rmse as rmse_fn
 
@@ -49,7 +49,7 @@ DEGREE = 4
 # --------------------------------------------------------------------------- kernel
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def eval_poly6_into(coeffs: np.ndarray, d_min: float, d_max: float, d: float, out: np.ndarray) -> None:
     """out[j] = sum_k coeffs[j, k] * clamp(d)^k (Horner); allocates nothing."""
     x = d

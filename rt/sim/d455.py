@@ -31,10 +31,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
 from rt.camera.base import Intrinsics
+from rt.jit import kernel
 
 D455_FX_640 = 385.0
 D455_FX_848 = 425.0
@@ -110,7 +110,7 @@ def table_starts(offs: np.ndarray, n_pix: int, table_len: int = NOISE_TABLE) -> 
                     dtype=np.int64)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def sensor_kernel(zbuf, depth_out, color, gauss, unif, cnoise, starts, k, min_z, max_z, depth_scale,
                   p_base, p_edge, edge_rel, p_border, border_px, add_color):  # pragma: no cover - numba
     """zbuf (float32 z, inf = no return) -> uint16 depth with noise and drops; add the

@@ -21,9 +21,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from rt.jit import helper, kernel
 from rt.sim.objects import BOX, CAPSULE, CYLINDER, SPHERE, Primitive
 
 # packed primitive layout (float64 row per primitive)
@@ -57,7 +57,7 @@ def pack_primitives(prims: list[tuple[Primitive, int]], out: np.ndarray) -> int:
 # --------------------------------------------------------------------------- transform
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def to_camera_kernel(world, n, rot_cw, t_cw, fx, fy, cx, cy, width, height, cam, rects):  # pragma: no cover - numba
     """x_cam = rot_cw @ x_world + t_cw for the n packed primitives; fill ``rects``
     [n, 4] = (u0, v0, u1, v1) (u1/v1 exclusive; u0 >= u1 means off-screen)."""
@@ -112,7 +112,7 @@ def to_camera_kernel(world, n, rot_cw, t_cw, fx, fy, cx, cy, width, height, cam,
         rects[i, 3] = min(max(v1, 0), height)
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _sphere_rect(bx, by, bz, br, fx, fy, cx, cy):  # pragma: no cover - numba
     """Conservative pixel box of a sphere: (status, u0, v0, u1, v1); status 0 = behind
     the camera, 2 = crosses the near plane (whole image), 1 = box valid."""
@@ -144,7 +144,7 @@ def to_camera_numpy(world: np.ndarray, n: int, rot_cw: np.ndarray, t_cw: np.ndar
 # --------------------------------------------------------------------------- intersections
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _hit_sphere(dx, dy, dz, c0, c1, c2, r):  # pragma: no cover - numba
     a = dx * dx + dy * dy + dz * dz
     b = dx * c0 + dy * c1 + dz * c2
@@ -161,7 +161,7 @@ def _hit_sphere(dx, dy, dz, c0, c1, c2, r):  # pragma: no cover - numba
     return t, (t * dx - c0) / r, (t * dy - c1) / r, (t * dz - c2) / r
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _hit_tube(dx, dy, dz, a0, a1, a2, w0, w1, w2, length, r):  # pragma: no cover - numba
     """Side of the finite cylinder (axis a + s w, 0 <= s <= length)."""
     # ray origin is 0: oc = -a
@@ -199,7 +199,7 @@ def _hit_tube(dx, dy, dz, a0, a1, a2, w0, w1, w2, length, r):  # pragma: no cove
     return np.inf, 0.0, 0.0, 0.0
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _hit_disc(dx, dy, dz, c0, c1, c2, w0, w1, w2, r, sign):  # pragma: no cover - numba
     dw = dx * w0 + dy * w1 + dz * w2
     if abs(dw) < 1e-12:
@@ -215,7 +215,7 @@ def _hit_disc(dx, dy, dz, c0, c1, c2, w0, w1, w2, r, sign):  # pragma: no cover 
     return t, sign * w0, sign * w1, sign * w2
 
 
-@numba.njit(cache=True, nogil=True)
+@helper
 def _hit_row(prim, dx, dy, dz):  # pragma: no cover - numba
     kind = int(prim[K_KIND])
     if kind == SPHERE:
@@ -295,7 +295,7 @@ def _hit_row(prim, dx, dy, dz):  # pragma: no cover - numba
     return best
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def raycast_kernel(cam, rects, n, fx, fy, cx, cy, to_light, ambient, zbuf, idbuf, color):  # pragma: no cover - numba
     """Render the n camera-frame primitives over the buffers ``background_kernel``
     filled: zbuf float32 [H, W] (z in metres, inf = no hit), idbuf int16 [H, W] (object
@@ -335,7 +335,7 @@ def raycast_kernel(cam, rects, n, fx, fy, cx, cy, to_light, ambient, zbuf, idbuf
                         color[v, u, 2] = int(min(c2 * s, 255.0))
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
 def background_kernel(rot_wc, cam_pos, fx, fy, cx, cy, env, env_bgr, zbuf, idbuf, color):  # pragma: no cover - numba
     """Initialise the buffers with the environment, all planes in the world frame:
     the table top (y = env[0], x in [env[1], env[2]], z in [env[3], env[4]]), the floor
