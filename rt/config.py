@@ -109,6 +109,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "sched_priority": Key(int, 10, "SCHED_FIFO priority", _range(1, 99)),
         "recover_frames": Key(int, 3, "on-time frames that end a degrade step (skip optional / hold)", _range(1, 1000)),
         "sim_render_ahead_ms": Key(NUM, 30.0, "SIL real time: render each frame this long before its capture time", _range(0.0, 200.0)),
+        "defer_detector_warmup": Key(bool, True, "cold numba cache, real time: start the loop (hand commanded) while "
+                                     "the detector path still compiles; the first trial starts once it runs"),
     },
     "control": {
         "force_threshold_n": Key(NUM, 4.0, "grip tightening: lock a DOF at this force (N)", _range(0.0, 20.0)),

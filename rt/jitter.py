@@ -4,7 +4,7 @@
   ``gc.freeze()`` moves every live object out of the collector's view and automatic
   collection is disabled; the loop then collects the young generations in idle slack
   (``IdleCollector``), never inside a budgeted stage, and the full collection runs between
-  trials, when no deadline is running.
+  trials, when no deadline is running, followed by glibc's ``malloc_trim(0)``.
 - ``cpu_affinity``: ``os.sched_setaffinity(0, cpus)`` pins the process.
 - ``sched_fifo``: ``os.sched_setscheduler(0, SCHED_FIFO, priority)`` for the calling (loop)
   thread; needs CAP_SYS_NICE / root, otherwise reported as not permitted.
@@ -16,10 +16,23 @@
 
 from __future__ import annotations
 
+import ctypes
 import gc
 import os
 import time
+from collections.abc import Callable
 from typing import Any
+
+
+def malloc_trim_fn() -> Callable[[int], int] | None:
+    """glibc's ``malloc_trim(pad)`` (via ctypes), or None where the C library has none."""
+    try:
+        fn = ctypes.CDLL(None).malloc_trim
+    except (OSError, AttributeError):
+        return None
+    fn.argtypes = [ctypes.c_size_t]
+    fn.restype = ctypes.c_int
+    return fn
 
 
 def apply_gc_freeze(enabled: bool) -> str:
@@ -97,6 +110,9 @@ class IdleCollector:
         self.max_ns = 0
         self.max_full_ns = 0
         self._last_mid = time.monotonic_ns()
+        self._trim = malloc_trim_fn()
+        self.trims = 0
+        self.max_trim_ns = 0
 
     def __call__(self, slack_ns: int) -> None:
         if gc.isenabled() or slack_ns < self.young_min_slack_ns:
@@ -114,14 +130,22 @@ class IdleCollector:
         self.max_ns = max(self.max_ns, time.monotonic_ns() - t)
 
     def between_trials(self) -> None:
-        """A full collection while no deadline runs (between trials)."""
-        if gc.isenabled():
-            return
-        t = time.monotonic_ns()
-        gc.collect(2)
-        self.full += 1
-        self.max_full_ns = max(self.max_full_ns, time.monotonic_ns() - t)
+        """A full collection while no deadline runs (between trials), then ``malloc_trim``:
+        the free memory of every malloc arena goes back to the OS, so the allocation churn
+        of the threads (per-trial arrays, numpy temporaries) cannot creep up the RSS."""
+        if not gc.isenabled():
+            t = time.monotonic_ns()
+            gc.collect(2)
+            self.full += 1
+            self.max_full_ns = max(self.max_full_ns, time.monotonic_ns() - t)
+        if self._trim is not None:
+            t = time.monotonic_ns()
+            self._trim(0)
+            self.trims += 1
+            self.max_trim_ns = max(self.max_trim_ns, time.monotonic_ns() - t)
 
     def summary(self) -> dict:
         return {"young_collections": self.young, "mid_collections": self.mid, "full_collections": self.full,
-                "max_collect_ms": round(self.max_ns * 1e-6, 3), "max_full_ms": round(self.max_full_ns * 1e-6, 3)}
+                "max_collect_ms": round(self.max_ns * 1e-6, 3), "max_full_ms": round(self.max_full_ns * 1e-6, 3),
+                "malloc_trims": self.trims if self._trim is not None else "unavailable (not glibc)",
+                "max_trim_ms": round(self.max_trim_ns * 1e-6, 3)}

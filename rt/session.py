@@ -330,7 +330,7 @@ class Pipeline:
             f = self.ring.frame(slot)
             self.tracker.update(f)
             warm_marker_tracker(f.intrinsics.width, f.intrinsics.height)  # all of it, marker seen or not
-            if detector_children and not self.lockstep:
+            if detector_children and not self.lockstep and bool(self.cfg.loop.defer_detector_warmup):
                 self.detector_path = DeferredDetectorPath(detector_children)
                 self.detector.hold_until(self.detector_path.ready)
             else:

@@ -8,12 +8,15 @@ import threading
 import weakref
 from types import SimpleNamespace
 
+import pytest
+
 from rt.jitter import (
     IdleCollector,
     apply_cpu_affinity,
     apply_gc_freeze,
     apply_jitter_settings,
     apply_sched_fifo,
+    malloc_trim_fn,
     release_gc_freeze,
 )
 
@@ -65,7 +68,8 @@ def test_gc_freeze_and_idle_collection():
         collector.between_trials()
         assert collector.full == 1 and ref() is None
         assert set(collector.summary()) == {"young_collections", "mid_collections", "full_collections",
-                                            "max_collect_ms", "max_full_ms"}
+                                            "max_collect_ms", "max_full_ms", "malloc_trims", "max_trim_ms"}
+        assert collector.summary()["malloc_trims"] == (1 if malloc_trim_fn() is not None else "unavailable (not glibc)")
     finally:
         release_gc_freeze()
     assert gc.isenabled()
@@ -74,3 +78,25 @@ def test_gc_freeze_and_idle_collection():
 class _Holder:
     def __init__(self) -> None:
         self.me = self  # a reference cycle
+
+
+def test_malloc_trim_returns_freed_heap_memory_to_the_os():
+    trim = malloc_trim_fn()
+    if trim is None:
+        pytest.skip("not glibc: no malloc_trim")
+
+    def rss_kb() -> int:
+        for line in open("/proc/self/status"):
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1])
+        raise AssertionError("no VmRSS")
+
+    trim(0)
+    # many small blocks (below the mmap threshold: they live in the heap), touched, freed
+    blocks = [bytearray(b"x" * 2000) for _ in range(40_000)]  # ~80 MB
+    del blocks[::2]  # holes all over the heap: plain free() cannot shrink it
+    grown = rss_kb()
+    blocks.clear()
+    kept = rss_kb()
+    assert trim(0) == 1  # memory was released
+    assert rss_kb() < kept - 10_000 and rss_kb() < grown - 20_000
