@@ -114,6 +114,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "control": {
         "force_threshold_n": Key(NUM, 4.0, "grip tightening: lock a DOF at this force (N)", _range(0.0, 20.0)),
+        "success_min_force_n": Key(NUM, 1.0, "real session: a grasp succeeds when the thumb and the class's fingers "
+                                   "push at least this (N) at grasp_done", _range(0.0, 20.0)),
         "extra_contraction_deg": Key(NUM, 5.0, "grip tightening: extra closing when no contact (deg)", _range(0.0, 30.0)),
         "semi_fist": Key(list, [30.0, 30.0, 30.0, 30.0, 10.0, 30.0], "intent-stage pose, alpha degrees [6]", _vec(6, -90.0, 180.0)),
         "open_pose": Key(list, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "safe open pose, alpha degrees [6]", _vec(6, -90.0, 180.0)),

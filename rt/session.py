@@ -389,7 +389,7 @@ class Pipeline:
 
     def world_time_s(self) -> float:
         """SIL session time (the world's and the SIL camera's time base) of now."""
-        return (self.clock.now_ns() - int(self.camera._t0_ns)) * 1e-9
+        return (self.clock.now_ns() - self.camera.t0_ns) * 1e-9
 
     def frame_time_s(self) -> float:
         return self.frame_ns * 1e-9
@@ -566,6 +566,13 @@ class Pipeline:
                 self.world_lock.release()
             tr.success = bool(ok and tr.decided == tr.intended)
             tr.success_reason = why if tr.decided == tr.intended else f"wrong object decided ({tr.decided} != {tr.intended}); {why}"
+        elif tr.decided is not None:
+            # a real hand: judged from the forces it reads back (no ground truth of the object)
+            from rt.sim.contact import grasp_success_forces
+
+            ok, why = grasp_success_forces(tr.decided, self.fb.forces_n, float(self.cfg.control.success_min_force_n))
+            tr.success = bool(ok)
+            tr.success_reason = why + " (judged from the hand's forces)"
         tr.outcome = "grasp_done"
         end = self._hold_ns if self._hold_ns is not None else self.clock.now_ns()
         start = self._t_move_ns if self._t_move_ns is not None else tr.t_start_ns
@@ -738,7 +745,7 @@ class Pipeline:
                 d = np.array([np.linalg.norm(self.world.wrist_world(tt) - self.world.camera_pose_at(spec.start_time_s).to_world(target)) for tt in ts])
                 if self._commit_frame_ns is None:
                     return None
-                tc = (self._commit_frame_ns - int(self.camera._t0_ns)) * 1e-9  # world time
+                tc = (self._commit_frame_ns - self.camera.t0_ns) * 1e-9  # world time
                 dc = float(np.linalg.norm(self.world.wrist_world(tc) - self.world.camera_pose_at(spec.start_time_s).to_world(target)))
             span = d[0] - d[-1]
             return None if span <= 0 else round(float(np.clip((d[0] - dc) / span, 0.0, 1.0)), 4)
@@ -858,7 +865,7 @@ def _sil_components(cfg: Config, opts: RunOptions, clock: Any, rate: int, seed: 
             world.apply_contact(model, frame.timestamp_s, angle_map)
 
     def capture_ns(frame: Any) -> int:
-        return int(camera._t0_ns) + int(round(frame.timestamp_s * 1e9))  # loop clock
+        return camera.t0_ns + int(round(frame.timestamp_s * 1e9))  # loop clock
 
     def time_of(frame: Any, arrival_ns: int) -> int:
         # the capture time: real time publishes at it (render-ahead; later only when the
@@ -873,7 +880,7 @@ def _sil_components(cfg: Config, opts: RunOptions, clock: Any, rate: int, seed: 
 
     def next_capture_ns(last_index: int) -> int:
         # real-time: start rendering ``ahead_ns`` before the capture time
-        return int(camera._t0_ns) + next_index(last_index) * camera.period_ns - ahead_ns
+        return camera.t0_ns + next_index(last_index) * camera.period_ns - ahead_ns
 
     def frame_ready(last_index: int) -> bool:
         return next_capture_ns(last_index) <= clock.now_ns()
@@ -1083,7 +1090,7 @@ class Session:
                     pipe.phase = "warming"
                     pipe.events.log(self.clock.now_ns(), "startup.warming", pipe.loop.frames)
                     pipe.loop.run()
-                    if pipe.phase == "warming":
+                    if pipe.phase == "warming" and not (pipe.stop_requested or self._stop):
                         tr = first_trial = pipe.begin_trial(0)
                         self._anchor(pipe, lead_ns)
                 if tr.outcome == "running":
@@ -1151,7 +1158,7 @@ class Session:
         now = self.clock.now_ns()
         period = pipe.loop.period_ns
         if self.sim:
-            t_open = int(self.comps["camera"]._t0_ns)
+            t_open = self.comps["camera"].t0_ns
             k = (now - t_open) // period + 2
             pipe.loop.start(t_open + k * period + lead_ns)
         else:

@@ -227,3 +227,24 @@ def test_stale_read_back_at_onset_does_not_overload_a_pushed_digit() -> None:
     model.update()
     assert np.all(model.errors == 0), model.errors
     assert np.all(model.force <= model.params.stall_force_raw + 1e-6), model.force
+
+
+def test_force_only_success_rule_for_a_real_hand():
+    from rt.sim.contact import grasp_success_forces
+
+    f = np.zeros(6)
+    ok, why = grasp_success_forces("cup", f)
+    assert not ok and "thumb" in why
+    f[4] = 5.0  # thumb bend
+    f[0:4] = 5.0  # all four fingers
+    ok, why = grasp_success_forces("cup", f)
+    assert ok and why.startswith("held a cup")
+    f[0:4] = [0.0, 0.0, 0.0, 5.0]  # one finger only: a power grasp needs more
+    assert not grasp_success_forces("cup", f)[0]
+    f[0:4] = 0.2
+    f[4] = 0.2  # everyone touching lightly: pushes below the threshold
+    assert not grasp_success_forces("cup", f, min_force_n=1.0)[0]
+    assert grasp_success_forces("teapot", np.full(6, 5.0)) == (False, "no hold rule for class 'teapot'")
+    assert not grasp_success_forces("cup", np.full(6, np.nan))[0]
+    with pytest.raises(ValueError, match="6 values"):
+        grasp_success_forces("cup", np.zeros(5))

@@ -69,6 +69,13 @@ class SimCamera(CameraSource):
     def is_open(self) -> bool:
         return self._t0_ns is not None
 
+    @property
+    def t0_ns(self) -> int:
+        """The camera clock's time of ``open`` (ns): frame k is captured at t0_ns + k period_ns."""
+        if self._t0_ns is None:
+            raise CameraError("SimCamera is not open")
+        return self._t0_ns
+
     def time_s(self) -> float:
         """Session time (s since ``open``) on the camera's clock: what world queries take."""
         if self._t0_ns is None:

@@ -261,3 +261,30 @@ def grasp_success(contact: Contact | None, intended_id: str | None, forces_n: np
     if grip < weight:
         return False, f"grip friction {grip:.2f} N < weight {weight:.2f} N of the {name}"
     return True, f"held the {name}: {len(pushing)} finger(s) + thumb, grip {grip:.1f} N >= weight {weight:.1f} N"
+
+
+def grasp_success_forces(class_name: str, forces_n: np.ndarray, min_force_n: float = 1.0) -> tuple[bool, str]:
+    """The force part of the success rule, for a real hand (no contact geometry): the thumb
+    bend and at least the class's number of fingers push >= ``min_force_n``, and their
+    friction grip carries the class's typical weight. Returns (ok, reason)."""
+    from firmware_bridge.registers import DOF_NAMES
+
+    f = np.asarray(forces_n, dtype=float).reshape(-1)
+    if f.shape != (N_DOF,):
+        raise ValueError(f"forces_n must have {N_DOF} values, got {f.size}")
+    if class_name not in CLASSES:
+        return False, f"no hold rule for class {class_name!r}"
+    if not np.all(np.isfinite(f[:5])):
+        return False, "no force read back from the hand"
+    if f[THUMB_BEND] < min_force_n:
+        return False, f"{DOF_NAMES[THUMB_BEND]} pushes {f[THUMB_BEND]:.2f} N < {min_force_n:.2f} N"
+    pushing = [i for i in FINGERS if f[i] >= min_force_n]
+    need = GEOMETRY[class_name].min_fingers
+    if len(pushing) < need:
+        return False, f"{len(pushing)} finger(s) push on the {class_name}, {need} needed"
+    cls = CLASSES[class_name]
+    grip = cls.friction * float(f[THUMB_BEND] + sum(f[i] for i in pushing))
+    weight = cls.mass_kg * G
+    if grip < weight:
+        return False, f"grip friction {grip:.2f} N < typical weight {weight:.2f} N of a {class_name}"
+    return True, f"held a {class_name}: {len(pushing)} finger(s) + thumb, grip {grip:.1f} N >= typical weight {weight:.1f} N"
