@@ -1,20 +1,26 @@
 """Parallel JIT warm-up for cold starts (empty numba cache).
 
-With an empty numba cache (first start after install, or after an update) the kernels of
-the object-estimation path (support plane, k-means, shape, box deprojection: about half of
-all compile time) are compiled by two child processes *while* the session compiles the
-loop's own kernels (renderer, marker tracker, intent, control):
+With an empty numba cache (first start after an install or update) the session's kernels
+are compiled by child processes that ``start_background_warmup`` forks at the top of
+``Session.run``, before the session starts any thread (a forked child inherits the
+imported interpreter; where ``os.fork`` is not usable, ``python -m rt.warmup JOB``):
 
-- ``python -m rt.warmup estimator`` runs ``ObjectEstimator.estimate`` on two synthetic
-  depth frames, one per path of the estimator (support plane; plain k-means when no plane
-  is found), leaving out ``object_shape_on_plane``;
-- ``python -m rt.warmup shape`` compiles that largest kernel, ``object_shape_on_plane``,
-  directly with the estimator's own buffers (the same numba types, which a test checks).
+- ``render-raycast`` / ``render-frame`` (SIL only): one SIL frame rendered with the other
+  half of the renderer's kernels skipped, so each child compiles half (``warm_renderer``),
+  plus the marker tracker (``warm_marker_tracker``). The session waits for them before its
+  first frame.
+- ``estimator`` (nice +19): ``ObjectEstimator.estimate`` on two synthetic depth frames,
+  one per path of the estimator (support plane; plain k-means when no plane is found),
+  leaving out ``object_shape_on_plane``;
+- ``shape`` (nice +19): that largest kernel, ``object_shape_on_plane``, compiled directly
+  with the estimator's own buffers (the same numba types, which a test checks).
 
-Their results land in the shared numba cache. The session then runs
-``warm_object_estimator`` itself, which loads every kernel of both paths from the cache
-(or compiles what a failed child left out), so none is compiled later on the detector
-thread. With a warm cache (the usual case) no child is started.
+Everything lands in the shared numba cache. The detector path is then loaded by
+``warm_object_estimator`` in the session: before the loop in lockstep mode, or, in real
+time (``loop.defer_detector_warmup``), on the detector thread once the children exit
+(``DeferredDetectorPath``), while the loop already commands the hand. Either way no
+kernel is compiled later inside a budgeted stage. With a warm cache (the usual case) no
+child is started.
 """
 
 from __future__ import annotations
@@ -228,9 +234,9 @@ class SpawnedChild(subprocess.Popen):
     def __init__(self, job: str, nice: int = 0) -> None:
         self.job = job
         root = str(Path(__file__).resolve().parents[1])
-        pre = (lambda: os.nice(nice)) if nice and hasattr(os, "nice") else None
-        super().__init__([sys.executable, "-m", "rt.warmup", job], cwd=root, stdout=subprocess.DEVNULL,
-                         stderr=subprocess.DEVNULL, preexec_fn=pre)
+        # the child renices itself (no preexec_fn: not safe once threads run)
+        super().__init__([sys.executable, "-m", "rt.warmup", job, str(int(nice))], cwd=root,
+                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
 Child = ForkedChild | SpawnedChild
@@ -311,4 +317,6 @@ def stop_children(children: list[Child]) -> None:
 
 
 if __name__ == "__main__":  # pragma: no cover - the children
+    if len(sys.argv) > 2 and int(sys.argv[2]) and hasattr(os, "nice"):
+        os.nice(int(sys.argv[2]))
     JOBS[sys.argv[1] if len(sys.argv) > 1 else "estimator"]()

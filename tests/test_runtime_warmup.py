@@ -126,3 +126,10 @@ def test_cold_start_forks_renderer_and_detector_children(monkeypatch: pytest.Mon
     made.clear()
     warmup.start_background_warmup(sil_camera_width=None)  # a real session: no renderer
     assert [j for j, _ in made] == ["estimator", "shape"]
+
+
+def test_spawned_child_fallback_runs_a_job_at_its_niceness() -> None:
+    # the fallback when the process already runs threads: a fresh ``python -m rt.warmup JOB NICE``
+    child = warmup.SpawnedChild("shape", nice=5)
+    assert child.job == "shape" and child.args[-2:] == ["shape", "5"]
+    assert child.wait(120) == 0
