@@ -31,11 +31,16 @@ import subprocess
 import sys
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from functools import partial
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from rt.camera.base import Intrinsics
 
 
 def _detector_path_dispatchers() -> list:
@@ -67,12 +72,35 @@ def cache_is_cold(dispatchers: list | None = None) -> bool:
     return False
 
 
-def _estimator_frames(width: int, height: int) -> tuple[object, list[np.ndarray]]:
-    """Intrinsics and two synthetic depth frames: an object on a farther plane (the
-    support-plane path) and a flat wall (no plane under the box: the plain k-means path)."""
+def _intrinsics(width: int, height: int) -> Intrinsics:
+    """D455-like intrinsics of the synthetic warm-up frames."""
     from rt.camera.base import Intrinsics
 
-    intr = Intrinsics(width, height, 385.0, 385.0, width / 2, height / 2)
+    return Intrinsics(width, height, 385.0, 385.0, width / 2, height / 2)
+
+
+@contextmanager
+def _skipped(attrs: list[tuple[object, str]]) -> Iterator[None]:
+    """Replace each ``(module, name)`` by a no-op while the block runs (a warm-up child
+    leaves those kernels to another child; their outputs are not used), then put it back."""
+
+    def skip(*args: object) -> None:
+        return None
+
+    saved = [(m, n, getattr(m, n)) for m, n in attrs]
+    try:
+        for m, n, _ in saved:
+            setattr(m, n, skip)
+        yield
+    finally:
+        for m, n, fn in saved:
+            setattr(m, n, fn)
+
+
+def _estimator_frames(width: int, height: int) -> tuple[Intrinsics, list[np.ndarray]]:
+    """Intrinsics and two synthetic depth frames: an object on a farther plane (the
+    support-plane path) and a flat wall (no plane under the box: the plain k-means path)."""
+    intr = _intrinsics(width, height)
     on_plane = np.full((height, width), 1200, dtype=np.uint16)
     yy, xx = np.mgrid[0:height, 0:width]
     on_plane[(xx - width // 2) ** 2 + (yy - height // 2) ** 2 < 40**2] = 1000
@@ -92,14 +120,9 @@ def warm_object_estimator(width: int = 640, height: int = 480, skip_shape_kernel
 
     intr, frames = _estimator_frames(width, height)
     est = objects.ObjectEstimator()
-    real = objects.object_shape_on_plane
-    if skip_shape_kernel:
-        objects.object_shape_on_plane = lambda *args: None
-    try:
+    with _skipped([(objects, "object_shape_on_plane")] if skip_shape_kernel else []):
         for depth in frames:
             est.estimate(depth, intr, WARM_BOX)
-    finally:
-        objects.object_shape_on_plane = real
 
 
 def warm_shape_kernel() -> None:
@@ -124,10 +147,10 @@ def warm_shape_kernel() -> None:
 def warm_marker_tracker(width: int = 640, height: int = 480) -> None:
     """Track a synthetic white marker 0.6 m away (every kernel of the marker tracker,
     depth and deprojection included)."""
-    from rt.camera.base import Frame, Intrinsics
+    from rt.camera.base import Frame
     from rt.geometry.marker import MarkerTracker
 
-    intr = Intrinsics(width, height, 385.0, 385.0, width / 2, height / 2)
+    intr = _intrinsics(width, height)
     color = np.zeros((height, width, 3), np.uint8)
     yy, xx = np.mgrid[0:height, 0:width]
     color[(xx - width // 2) ** 2 + (yy - height // 2) ** 2 < 12**2] = 255
@@ -146,21 +169,12 @@ def warm_renderer(camera_width: int = 640, part: str = "all") -> None:
     import rt.sim.render as render
     import rt.sim.world as world_mod
 
-    def skip(*args: object) -> None:
-        return None
-
     skipped = {"raycast": [(render, "background_kernel"), (render, "to_camera_kernel"), (world_mod, "sensor_kernel")],
                "frame": [(render, "raycast_kernel")], "all": []}[part]
-    saved = [(m, n, getattr(m, n)) for m, n in skipped]
-    try:
-        for m, n in skipped:
-            setattr(m, n, skip)
+    with _skipped(skipped):
         world = world_mod.SimWorld(seed=0, camera_width=int(camera_width))
         world.new_trial(0, 0.0)
         world.render(0.5, 0)
-    finally:
-        for m, n, fn in saved:
-            setattr(m, n, fn)
     if part in ("raycast", "all"):
         warm_marker_tracker(world.intrinsics.width, world.intrinsics.height)
 
@@ -281,11 +295,10 @@ class DeferredDetectorPath:
 
     def __init__(self, children: list[Child]) -> None:
         self.children = children
-        self.is_ready = False
-        self.ready_boottime_s: float | None = None
+        self.ready_boottime_s: float | None = None  # set once ready
 
     def ready(self) -> bool:
-        if self.is_ready:
+        if self.ready_boottime_s is not None:
             return True
         if any(c.poll() is None for c in self.children):
             return False
@@ -293,7 +306,6 @@ class DeferredDetectorPath:
         from rt.hand_io import boottime_s
 
         self.ready_boottime_s = boottime_s()
-        self.is_ready = True
         return True
 
 
