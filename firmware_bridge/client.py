@@ -187,6 +187,12 @@ class InspireHand:
     def read_temperatures_c(self) -> np.ndarray:
         return self.read_register(R.TEMP).astype(np.float64)
 
+    def read_health(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(ERROR bits, STATUS codes, TEMP deg C) as int64[6] each, in one bus read."""
+        data = np.frombuffer(self.read_bytes(R.HEALTH), dtype=np.uint8).astype(np.int64)
+        n = R.N_DOF
+        return data[:n], data[n:2 * n], data[2 * n:3 * n]
+
     def clear_errors(self) -> None:
         self.write_bytes(R.CLEAR_ERROR, b"\x01")
 

@@ -75,6 +75,12 @@ REGISTERS: tuple[Register, ...] = (
 )
 BY_NAME: dict[str, Register] = {r.name: r for r in REGISTERS}
 
+# ERROR, STATUS and TEMP are adjacent: one bus read gets the hand's health (not in REGISTERS:
+# it is a span of three, not a register of its own)
+HEALTH = _r("ERROR+STATUS+TEMP", ERROR.addr, ERROR.nbytes + STATUS.nbytes + TEMP.nbytes, 1, False, False,
+            "error bits, status codes and temperatures (deg C) of the 6 DOFs in one read")
+assert STATUS.addr == ERROR.end and TEMP.addr == STATUS.end
+
 # baud-rate codes of BAUD_RATE
 BAUD_CODES: dict[int, int] = {0: 115200, 1: 57600, 2: 19200, 3: 921600}
 

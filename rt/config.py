@@ -95,6 +95,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "retries": Key(int, 2, "retries per request", _range(0, 10)),
         "speed": Key(int, 1000, "SPEED_SET for all DOFs (0..1000)", _range(0, 1000)),
         "force_limit": Key(int, 500, "FORCE_SET for all DOFs (0..1000)", _range(0, 1000)),
+        "fault_recovery_s": Key(NUM, 60.0, "after an error latched in the hand (over-current, over-temperature, "
+                                "stall): how long to keep the hand open and retry CLEAR_ERROR before the "
+                                "session stops (s)", _range(1.0, 3600.0)),
     },
     "library": {
         "path": Key(str, "", "gesture library JSON; empty = the shipped default library"),
@@ -114,6 +117,13 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "control": {
         "force_threshold_n": Key(NUM, 4.0, "grip tightening: lock a DOF at this force (N)", _range(0.0, 20.0)),
+        "max_force_n": Key(NUM, 0.0, "a locked DOF pushed harder than this (the object pressed into the finger as "
+                           "the wrist moves on) yields: its command opens (up to control.yield_rate_deg_s, in proportion to "
+                           "the excess) until the "
+                           "force is below again; keeps the actuators out of over-current (N; 0 = off)",
+                           _range(0.0, 50.0)),
+        "yield_rate_deg_s": Key(NUM, 30.0, "how fast a DOF above control.max_force_n opens, at twice that "
+                                "force or more (deg/s)", _range(1.0, 1000.0)),
         "success_min_force_n": Key(NUM, 1.0, "real session: a grasp succeeds when the thumb and the class's fingers "
                                    "push at least this (N) at grasp_done", _range(0.0, 20.0)),
         "extra_contraction_deg": Key(NUM, 5.0, "grip tightening: extra closing when no contact (deg)", _range(0.0, 30.0)),

@@ -122,6 +122,14 @@ class HandFeedback:
     t_ns: int = -1
     cycles: int = 0
     faulted: bool = False
+    # the hand's own health (ERROR bits, TEMP), read with the status; zeros / NaN until read
+    errors: np.ndarray = field(default_factory=lambda: np.zeros(6, dtype=np.int64))
+    temp_c: np.ndarray = field(default_factory=lambda: np.full(6, np.nan))
+
+    @property
+    def hand_fault(self) -> bool:
+        """An error latched in the hand (over-temperature, over-current, stall, ...)."""
+        return bool(np.any(self.errors))
 
     @property
     def valid(self) -> bool:
@@ -131,6 +139,8 @@ class HandFeedback:
         out.angles_rad[:] = self.angles_rad
         out.forces_n[:] = self.forces_n
         out.status = self.status
+        out.errors[:] = self.errors
+        out.temp_c[:] = self.temp_c
         out.t_ns = self.t_ns
         out.cycles = self.cycles
         out.faulted = self.faulted
@@ -178,6 +188,14 @@ class HandIO:
         self.consecutive_errors = 0
         self.faults = 0
         self.faulted = False
+        # the hand's health: read with the status when the hand offers it (one bus read)
+        self._read_health = getattr(hand, "read_health", None)
+        self.hand_faults = 0  # times an error latched in the hand
+        self.clears = 0  # CLEAR_ERROR writes
+        self.max_temp_c = float("nan")
+        self._errors = np.zeros(6, dtype=np.int64)
+        self._clear_requested = False
+        self._fb_status_due = False
         self.last_written_seq = -1
         self.last_written: HandCommand | None = None
         self.first_write_boottime_s: float | None = None  # CLOCK_BOOTTIME of the first write
@@ -256,9 +274,17 @@ class HandIO:
         """One bus cycle with the newest pending command (lockstep mode)."""
         self._cycle(self.mailbox.take(0.0))
 
+    def request_clear_errors(self) -> None:
+        """Write CLEAR_ERROR on the next bus cycle (the hand re-latches what still holds)."""
+        self._clear_requested = True
+        self.mailbox.wake()
+
     def _cycle(self, cmd: HandCommand | None) -> None:
         ok = True
-        if cmd is not None:
+        if self._clear_requested:
+            self._clear_requested = False
+            ok = self._clear_errors()
+        if cmd is not None and ok:
             ok = self._write(cmd)
         if ok:
             ok = self._read()
@@ -309,14 +335,37 @@ class HandIO:
             self._written_cond.notify_all()
         return True
 
+    def _clear_errors(self) -> bool:
+        clear = getattr(self.hand, "clear_errors", None)
+        if clear is None:
+            return True
+        try:
+            clear()
+        except (BridgeError, OSError) as exc:
+            self._bus_error("clear_errors", exc)
+            return False
+        self.clears += 1
+        self.events.log(self.clock.now_ns(), "hand.clear_errors", clears=self.clears)
+        self._fb_status_due = True
+        return True
+
     def _read(self) -> bool:
+        errors = temp = None
         try:
             angles = self.hand.read_angles_rad()
             forces = self.hand.read_forces_n() if self.read_forces else None
-            status = self.hand.read_status() if self.cycles % self.status_every == 0 else None
+            status = None
+            if self.cycles % self.status_every == 0 or self._fb_status_due:
+                self._fb_status_due = False
+                if self._read_health is not None:
+                    errors, status, temp = self._read_health()
+                else:
+                    status = self.hand.read_status()
         except (BridgeError, OSError) as exc:
             self._bus_error("read", exc)
             return False
+        if errors is not None:
+            self._check_health(errors, temp)
         t = self.clock.now_ns()
         i = self.r_count % self.log_capacity
         self.r_t_ns[i] = t
@@ -330,9 +379,30 @@ class HandIO:
                 self._fb.forces_n[:] = forces
             if status is not None:
                 self._fb.status = status
+            if errors is not None:
+                self._fb.errors[:] = errors
+                self._fb.temp_c[:] = temp
             self._fb.t_ns = t
             self._fb.cycles += 1
         return True
+
+    def _check_health(self, errors: np.ndarray, temp_c: np.ndarray) -> None:
+        """Events when errors latch in the hand (``hand.fault``) and when none is left."""
+        t_max = float(np.max(temp_c))
+        if not self.max_temp_c >= t_max:
+            self.max_temp_c = t_max
+        new = errors & ~self._errors
+        if np.any(new):
+            from firmware_bridge.registers import error_names
+
+            self.hand_faults += 1
+            dofs = [int(j) for j in np.flatnonzero(new)]
+            self.events.log(self.clock.now_ns(), "hand.fault", dofs=dofs,
+                            errors={str(j): error_names(int(errors[j])) for j in dofs},
+                            temp_c=[float(x) for x in temp_c])
+        elif np.any(self._errors) and not np.any(errors):
+            self.events.log(self.clock.now_ns(), "hand.fault_cleared", temp_c=[float(x) for x in temp_c])
+        self._errors[:] = errors
 
     def _bus_error(self, op: str, exc: BaseException) -> None:
         self.errors += 1
@@ -383,6 +453,9 @@ class HandIO:
             "errors": self.errors,
             "faults": self.faults,
             "faulted": self.faulted,
+            "hand_faults": self.hand_faults,
+            "clear_errors": self.clears,
+            "max_temp_c": None if self.max_temp_c != self.max_temp_c else self.max_temp_c,
         }
         hand_stats = getattr(self.hand, "stats", None)
         if callable(hand_stats):

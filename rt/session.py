@@ -47,12 +47,18 @@ from rt.jitter import (
 )
 from rt.loop import FixedRateLoop, Stage, StallInjector, percentiles
 from rt.service import Notifier
+from rt.trial_log import TRIALS_FILE, TrialLog
 from rt.workers import CameraGrabber, DetectorWorker
 
 STAGES_RT = ("acquire", "objects", "marker", "intent", "control", "command", "trial", "telemetry")
 STAGES_LOCKSTEP = ("acquire", "objects", "marker", "intent", "control", "command", "hand", "trial", "telemetry")
 OPTIONAL_STAGES = ("telemetry",)
 MAX_PLOTTED_TRIALS = 12  # traces kept for the plots (the last ones)
+EVENTS_HELD = 400  # events held in memory (the first and last halves): what report.json keeps
+EVENTS_FILE = "events.jsonl"  # the full event log, in the report folder
+MAX_HELD_TRIALS = 1000  # --trials up to this: every record in memory without a report folder
+HELD_TRIALS = 8  # an unbounded session without a report folder: the last records only
+HELD_TRIALS_WITH_FILE = 1  # with a report folder the records are read back from trials.jsonl
 STATE_CODES = {"INTENT": 0, "GRASPING": 1, "TIGHTENING": 2, "HOLD": 3, "RELEASE": 4, "SAFE": 5}
 
 SIL_NOTES = [
@@ -111,12 +117,14 @@ class TrialRecord:
     decided: str | None = None
     success: bool | None = None
     success_reason: str = ""
-    outcome: str = "running"  # grasp_done | timeout | safe_stop | stopped | no_objects
+    outcome: str = "running"  # grasp_done | timeout | safe_stop | hand_fault | bus_fault | stopped | no_objects
     duration_s: float | None = None
     r2: float | None = None
     rmse_deg: float | None = None
-    r2_per_dof: list[float] | None = None
-    rmse_deg_per_dof: list[float] | None = None
+    r2_per_dof: list[float | None] | None = None
+    rmse_deg_per_dof: list[float | None] | None = None
+    r2_all_samples: float | None = None  # every GRASPING frame, contact-stopped DOFs included
+    rmse_deg_all_samples: float | None = None
     decision_doc: float | None = None
     decision_time_s: float | None = None
     spacing_m: float | None = None
@@ -190,6 +198,7 @@ class Trace:
         self.target = np.full((capacity, 6), np.nan)  # F(D) (rad) while GRASPING
         self.actual = np.full((capacity, 6), np.nan)  # read back over the bus (rad)
         self.fb_age_s = np.full(capacity, np.nan)
+        self.locked = np.zeros((capacity, 6), dtype=np.bool_)  # DOF stopped by contact (GRASPING)
         self.running: list[str | None] = [None] * capacity
         self.n = 0
 
@@ -198,6 +207,7 @@ class Trace:
         self.d_m[:] = np.nan
         self.target[:] = np.nan
         self.actual[:] = np.nan
+        self.locked[:] = False
 
 
 class Pipeline:
@@ -640,6 +650,16 @@ class Pipeline:
         in_trial = (now - tr.t_start_ns) * 1e-9
         if tr.outcome == "safe_stop":
             self._end_trial(ctx, "safe_stop")
+        elif self.cmd_state == "SAFE" and self.phase in ("reach", "grasped", "release"):
+            # the hand faulted (bus fault, or an error latched in the hand): the controller
+            # holds the open pose; the trial ends here and the session recovers the hand
+            fb = self.fb
+            cause = "hand_fault" if fb.hand_fault else "bus_fault"
+            if tr.outcome == "running":
+                tr.outcome = cause
+                tr.success = False
+                tr.success_reason = _fault_reason(fb) if fb.hand_fault else "hand bus fault"
+            self._end_trial(ctx, tr.outcome)
         elif self.phase == "wait_objects" and in_phase > 5.0:
             self._end_trial(ctx, "no_objects")
         elif self.phase == "reach" and in_trial > self._trial_limit_s():
@@ -679,6 +699,7 @@ class Pipeline:
         if self.cmd_state == "GRASPING" and c.function is not None and c.d_m is not None:
             tr.d_m[i] = c.d_m
             tr.target[i] = c.limits.clip_into(c.function.evaluate(c.d_m), np.empty(6))
+            c.locked_into(tr.locked[i])
         tr.n += 1
 
     # ------------------------------------------------------------------ trial metrics
@@ -702,12 +723,15 @@ class Pipeline:
         if rows.size >= 3:
             # R² and RMSE do not change under a common shift per DOF; shifting by the first
             # observed value makes a constant observed DOF exactly 0 (no round-off spread)
-            obs = t.actual[rows]
-            a = anthropomorphism(obs - obs[0], t.target[rows] - obs[0])
-            tr.r2 = round(float(a.r2), 4)
-            tr.rmse_deg = round(math.degrees(a.rmse), 4)
-            tr.r2_per_dof = [round(float(x), 4) for x in a.r2_per_dof]
-            tr.rmse_deg_per_dof = [round(math.degrees(float(x)), 4) for x in a.rmse_per_dof]
+            obs = t.actual[rows] - t.actual[rows[0]]
+            tgt = t.target[rows] - t.actual[rows[0]]
+            a = anthropomorphism(obs, tgt)
+            tr.r2_all_samples = round(float(a.r2), 4)
+            tr.rmse_deg_all_samples = round(math.degrees(a.rmse), 4)
+            # the metric: each DOF over its grasping stage, which ends where contact stops that
+            # finger (the object is in the way of F(D) from there on; grip tightening holds it)
+            window = ~t.locked[rows]
+            tr.r2, tr.rmse_deg, tr.r2_per_dof, tr.rmse_deg_per_dof = _metric_per_dof(obs, tgt, window)
             d = t.d_m[rows]
             span = d[0] - d.min()
             doc = (d[0] - d) / span * 100.0 if span > 0 else np.zeros_like(d)
@@ -750,6 +774,33 @@ class Pipeline:
             span = d[0] - d[-1]
             return None if span <= 0 else round(float(np.clip((d[0] - dc) / span, 0.0, 1.0)), 4)
         return None
+
+
+def _fault_reason(fb: Any) -> str:
+    """'hand fault: dof 4 over_current (31 C)' from a HandFeedback."""
+    from firmware_bridge.registers import error_names
+
+    parts = [f"dof {j} {'+'.join(error_names(int(fb.errors[j])))} ({fb.temp_c[j]:.0f} C)"
+             for j in np.flatnonzero(fb.errors)]
+    return "hand fault: " + ", ".join(parts)
+
+
+def _metric_per_dof(obs: np.ndarray, tgt: np.ndarray, window: np.ndarray,
+                    min_samples: int = 3) -> tuple[float | None, float | None, list[float | None], list[float | None]]:
+    """Mean R², mean RMSE (deg) and the per-DOF lists over the DOFs with ``min_samples`` or
+    more samples in their ``window`` (a DOF stopped by contact at once has none: null)."""
+    from rt.metrics import anthropomorphism
+
+    ok = window.sum(axis=0) >= min_samples
+    r2: list[float | None] = [None] * obs.shape[1]
+    e: list[float | None] = [None] * obs.shape[1]
+    if not ok.any():
+        return None, None, r2, e
+    a = anthropomorphism(obs[:, ok], tgt[:, ok], window[:, ok])
+    for k, j in enumerate(np.flatnonzero(ok)):
+        r2[j] = round(float(a.r2_per_dof[k]), 4)
+        e[j] = round(math.degrees(float(a.rmse_per_dof[k])), 4)
+    return round(float(a.r2), 4), round(math.degrees(a.rmse), 4), r2, e
 
 
 # ====================================================================== builders
@@ -994,10 +1045,15 @@ class Session:
         if self.fast and not self.sim:
             raise ProsthandError("--fast runs the SIL world faster than real time: it needs --sim")
         self.clock = SimClock() if self.fast else MonotonicClock()
-        self.events = EventLog()
-        self.records: list[TrialRecord] = []
+        # bounded memory over a session of hours: the full logs stream to the report folder
+        rdir = opts.report_dir
+        self.events = EventLog(capacity=EVENTS_HELD, sink=rdir / EVENTS_FILE if rdir is not None else None)
+        unbounded = self.trials is None or self.trials > MAX_HELD_TRIALS
+        self.trial_log = TrialLog(rdir / TRIALS_FILE if rdir is not None else None,
+                                  keep=HELD_TRIALS_WITH_FILE if rdir is not None else (HELD_TRIALS if unbounded else None))
         self.traces: list[Any] = []
         self._stop = False
+        self.stopped_reason: str | None = None  # the session ended early on a fault
 
     def _say(self, text: str) -> None:
         print(text, file=self.out, flush=True)
@@ -1096,7 +1152,7 @@ class Session:
                 if tr.outcome == "running":
                     pipe.loop.run()
                 tr = pipe.finish_trial()
-                self.records.append(tr)
+                self.trial_log.add(tr.to_dict())
                 self.traces.append(pipe.last_trace)
                 if len(self.traces) > MAX_PLOTTED_TRIALS:  # a long (service) session: bounded memory
                     del self.traces[0]
@@ -1109,6 +1165,9 @@ class Session:
                 pipe.notifier.status(self._trial_line(tr))
                 # between trials: the hand back to the open pose, out of any degrade level
                 self._open_hand(pipe, timeout_s=1.0)
+                if not self._recover_hand(pipe):
+                    break
+                self.events.flush()  # the trial's events to events.jsonl, while no deadline runs
                 pipe.gc.between_trials()  # the full collection, while no deadline runs
                 index += 1
                 if pipe.stop_requested or (self.opts.max_frames is not None and pipe.loop.frames + 1 >= self.opts.max_frames):
@@ -1127,6 +1186,8 @@ class Session:
                         pipe.ring.release(pipe.slot)
                         pipe.slot = -1
             stop_children(warm_children)  # a session that failed or was stopped while they ran
+            self.events.flush()
+            self.trial_log.close()
             release_gc_freeze()
             if handlers_installed:
                 for sig, h in old_handlers.items():
@@ -1187,6 +1248,50 @@ class Session:
             for _ in range(int(0.6 * self.rate)):
                 self.clock.advance_ns(pipe.loop.period_ns)
                 pipe.hand_io.cycle()
+
+    def _recover_hand(self, pipe: Pipeline) -> bool:
+        """After an error latched in the hand: keep it open (cooling, no load) and write
+        CLEAR_ERROR every second until the hand reports no error; after a bus fault: wait
+        for valid replies again. For up to ``hand.fault_recovery_s``; False (and
+        ``stopped_reason``) when the hand did not recover."""
+        from rt.hand_io import HandFeedback
+
+        io = pipe.hand_io
+        fb = io.feedback(HandFeedback())
+        if not fb.hand_fault and not fb.faulted:
+            return True
+        limit_s = float(self.cfg.hand.fault_recovery_s)
+        events = pipe.events
+
+        def why() -> str:
+            return _fault_reason(fb) if fb.hand_fault else "hand bus fault: no valid reply"
+
+        events.log(self.clock.now_ns(), "hand.recovering", reason=why(), limit_s=limit_s)
+        t0 = self.clock.now_ns()
+        tries = 0
+        while not self._stop and (self.clock.now_ns() - t0) * 1e-9 < limit_s:
+            tries += 1
+            if fb.hand_fault:
+                io.request_clear_errors()  # the bus thread keeps polling a faulted bus by itself
+            self._wait_hand(pipe, 1.0)
+            io.feedback(fb)
+            if not fb.hand_fault and not fb.faulted and fb.t_ns > t0:
+                events.log(self.clock.now_ns(), "hand.recovered", tries=tries,
+                           after_s=round((self.clock.now_ns() - t0) * 1e-9, 3))
+                return True
+        self.stopped_reason = f"the hand did not recover within hand.fault_recovery_s = {limit_s:g} s ({why()})"
+        events.log(self.clock.now_ns(), "hand.not_recovered", reason=self.stopped_reason, tries=tries)
+        return False
+
+    def _wait_hand(self, pipe: Pipeline, seconds: float) -> None:
+        """Let ``seconds`` pass for the hand: real time sleeps (the hand thread polls it);
+        lockstep advances the simulated clock and runs the bus cycles."""
+        if not self.fast:
+            time.sleep(seconds)
+            return
+        for _ in range(max(1, int(seconds * self.rate))):
+            self.clock.advance_ns(pipe.loop.period_ns)
+            pipe.hand_io.cycle()
 
     def _close(self, comps: dict[str, Any]) -> None:
         for key in ("camera", "hand"):
@@ -1258,12 +1363,7 @@ class Session:
             frame_pct = percentiles(frame_ms)
         bridge = pipe.hand_io.stats().get("bridge", {})
         io = pipe.hand_io.stats()
-        recs = self.records
-        done = [r for r in recs if r.success is not None]
-        r2s = [r.r2 for r in recs if r.r2 is not None]
-        rmses = [r.rmse_deg for r in recs if r.rmse_deg is not None]
-        durs = [r.duration_s for r in recs if r.duration_s is not None]
-        decided = [r for r in recs if r.intended is not None]
+        tlog = self.trial_log
         latency = {
             "clock": "simulated (SimClock, --fast): per-stage figures are host compute time (perf_counter)"
             if wall_timing else "monotonic (real time)",
@@ -1298,6 +1398,9 @@ class Session:
             "rejected": io["rejected"],
             "faults": io["faults"],
             "readbacks": io["reads"],
+            "hand_faults": io["hand_faults"],
+            "clear_errors": io["clear_errors"],
+            "max_temp_c": io["max_temp_c"],
         }
         det = pipe.detector
         detector = {
@@ -1330,18 +1433,13 @@ class Session:
             "created_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
             "host": cpu_info(),
             "notes": notes,
-            "trials": [r.to_dict() for r in recs],
-            "summary": {
-                "trials": len(recs),
-                "successes": sum(1 for r in done if r.success),
-                "success_rate": (sum(1 for r in done if r.success) / len(done)) if done else None,
-                "intent_accuracy": (sum(1 for r in decided if r.decided == r.intended) / len(decided)) if decided else None,
-                "r2_mean": float(np.mean(r2s)) if r2s else None,
-                "r2_median": float(np.median(r2s)) if r2s else None,
-                "rmse_deg_mean": float(np.mean(rmses)) if rmses else None,
-                "duration_s_mean": float(np.mean(durs)) if durs else None,
-                "duration_s_std": float(np.std(durs)) if durs else None,
-            },
+            "trials": tlog.records(),
+            "trials_not_held": 0 if tlog.path is not None and not tlog.write_errors else tlog.dropped,
+            "summary": tlog.summary(),
+            "logs": {"trials": None if tlog.path is None else tlog.path.name,
+                     "events": None if self.events.sink is None else self.events.sink.name,
+                     "write_errors": tlog.write_errors + self.events.sink_errors,
+                     "events_not_written": self.events.sink_dropped},
             "latency": latency,
             "hand_bus": hand_bus,
             "detector": detector,
@@ -1350,6 +1448,7 @@ class Session:
                        "idle_gc": pipe.gc.summary()},
             "selftest": selftest.to_dict(),
             "startup": startup,
+            "stopped_reason": self.stopped_reason,
             "wall_s": round(wall_s, 3),
             "events": events_summary(self.events),
         }
@@ -1358,7 +1457,7 @@ class Session:
         return report
 
 
-def events_summary(log: EventLog, keep: int = 400) -> dict[str, Any]:
+def events_summary(log: EventLog, keep: int = EVENTS_HELD) -> dict[str, Any]:
     items = log.events()
     if len(items) > keep:  # the first and the last events (start-up and shutdown both matter)
         items = items[: keep // 2] + items[-(keep // 2):]
@@ -1385,4 +1484,6 @@ def write_report(session: Session, report: dict[str, Any], directory: Path, plot
         files.append(plot_intent(session.traces, directory / "intent.png"))
     report["plots"] = [p.name for p in files]
     files.insert(0, write_json(directory / "report.json", report))
+    # the logs the session streamed there while it ran (rt.trial_log, rt.events)
+    files[1:1] = [directory / name for name in (TRIALS_FILE, EVENTS_FILE) if (directory / name).exists()]
     return files

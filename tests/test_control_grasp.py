@@ -370,3 +370,29 @@ def test_a_jump_of_the_committed_target_is_not_taken():
     # a new reach starts from the new estimates again
     ctrl.reset([jump])
     assert ctrl.target_obj is None and ctrl._objects["o0"].xyz == jump.xyz
+
+
+def test_a_locked_dof_pushed_past_max_force_yields_and_keeps_its_grip():
+    """The object is pressed further into the locked fingers (the wrist moves on): the
+    command opens them until the force is back under control.max_force_n, not below the
+    lock threshold, and says so once per DOF (dof_yield)."""
+    c = cfg(max_force_n=6.0)
+    hand = SpringHand(contact_deg=(50.0,) * 4 + (None, None), k_n_per_deg=2.0)
+    ctrl = GraspController(c, library(), AngleMap.load())
+    ctrl.reset([OBJ])
+    rec = run_reach(ctrl, hand, n_steps=120, commit_at=3)
+    assert ctrl.locked[:4].all()
+    before = ctrl.step(4.0, (0.0, 0.4, 0.66), 4.0, committed(), hand.feedback()).angles_rad[:4].copy()
+    kinds = [k for r in rec for k in r[3]]
+    assert "dof_yield" not in kinds or np.all(hand.forces()[:4] <= c.max_force_n + 1e-9)
+    for i in range(60):  # the object moves 0.2 deg/frame into the fingers for 2 s
+        hand.contact[:4] = [x - math.radians(0.2) for x in hand.contact[:4]]
+        now = 4.0 + (i + 1) * DT
+        cmd = ctrl.step(now, (0.0, 0.4, 0.66), now - 0.005, committed(), hand.feedback())
+        hand.apply(cmd.angles_rad, DT)
+        kinds += [e.kind for e in cmd.events]
+    f = hand.forces()[:4]
+    # proportional yield: the push of 0.2 deg/frame is matched at ~1.2 x max_force_n
+    assert np.all(f <= c.max_force_n * 1.25) and np.all(f >= c.force_threshold_n), f
+    assert np.all(cmd.angles_rad[:4] < before - math.radians(5.0))  # opened with the object
+    assert kinds.count("dof_yield") == 4

@@ -191,3 +191,26 @@ def test_zero_speed_does_not_move_and_is_not_reached(hand):
     clock.advance(5.0)
     assert list(_read6(model, R.ANGLE_ACT)) == [1000] * 6
     assert StatusCode.POSITION_REACHED not in list(_read6(model, R.STATUS))
+
+
+def test_an_object_pressed_into_a_held_finger_loads_the_linkage_not_the_motor(hand):
+    """Force-stopped at FORCE_SET, then the object is pushed 200 units further in: the force
+    sensor reads it, the current stays at the FORCE_SET share (no over-current); the same
+    load while the finger drives into it does trip the current limit."""
+    model, clock = hand
+    model.set_contact([np.nan, np.nan, np.nan, 500, np.nan, np.nan], stiffness_raw_per_unit=5.0)
+    assert model.write_memory(R.FORCE_SET.addr, _i16([300] * 6))
+    assert model.write_memory(R.ANGLE_SET.addr, _i16([0] * 6))
+    clock.advance(2.0)
+    assert _read6(model, R.STATUS)[3] == StatusCode.FORCE_REACHED
+    model.set_contact([np.nan, np.nan, np.nan, 700, np.nan, np.nan], stiffness_raw_per_unit=5.0)
+    clock.advance(0.5)
+    assert _read6(model, R.FORCE_ACT)[3] > 1000  # 1.2 A worth of load, were the motor to hold it
+    assert _read6(model, R.ERROR)[3] == 0
+    assert _read6(model, R.CURRENT)[3] <= 1000 * (model.params.i_idle_a + model.params.k_force_a_per_raw * 300) + 1
+    # driving into it: FORCE_SET above the load, the motor pushes and trips
+    assert model.write_memory(R.FORCE_SET.addr, _i16([1000] * 6))
+    assert model.write_memory(R.CURRENT_LIMIT.addr, _i16([1000] * 6))
+    assert model.write_memory(R.ANGLE_SET.addr, _i16([1] * 6))
+    clock.advance(0.5)
+    assert _read6(model, R.ERROR)[3] & ErrorBit.OVER_CURRENT

@@ -40,6 +40,17 @@ def test_report_has_the_documented_keys_and_plots(sil_report):
         assert TRIAL_KEYS <= set(t)
 
 
+def test_the_session_streams_its_trials_and_events_to_the_report_folder(sil_report):
+    out, r = sil_report
+    assert r["logs"] == {"trials": "trials.jsonl", "events": "events.jsonl", "write_errors": 0, "events_not_written": 0}
+    lines = (out / "trials.jsonl").read_text().splitlines()
+    assert [json.loads(x) for x in lines] == r["trials"]  # the report's trials are read back from the file
+    assert r["trials_not_held"] == 0
+    events = [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
+    assert len(events) == sum(r["events"]["counts"].values())  # every event, held in memory or not
+    assert [e["kind"] for e in events].count("trial.reach") == r["events"]["counts"]["trial.reach"] == 3
+
+
 def test_intent_and_grasps(sil_report):
     _, r = sil_report
     trials = r["trials"]

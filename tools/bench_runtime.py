@@ -9,7 +9,10 @@ Prints one table (and ``--json``: the same numbers as one JSON object):
 - warm start: the same command again with that (now filled) cache; target <= 3 s;
 - soak: ``prosthand profile --sim --frames MINUTES*60*RATE --json`` in a child process:
   deadline misses (target 0), frame-to-command p50/p99 (target p99 <= 20 ms), detector
-  rate, per-stage p99; memory (VmRSS of the child) 20 s after its start and at the end.
+  rate, per-stage p99; memory (VmRSS of the child) 20 s after its start and at the end, by
+  minute, each minute's floor (lowest sample) and the floors' least-squares slope in MB/h,
+  for VmRSS and its two parts: RssAnon (heap and buffers: what a leak grows) and RssFile
+  (pages of mapped files, e.g. a library's code the first time it runs).
 
 Reproduce: ``.venv/bin/python tools/bench_runtime.py --minutes 10`` (``--minutes 1`` for a
 quick look; ``--fifo`` runs the soak with ``loop.sched_fifo = true`` where permitted).
@@ -56,14 +59,38 @@ def start_time(cache_dir: str, env_extra: dict[str, str] | None = None) -> dict:
             "warm_up_s": st["warm_up_s"], "process_wall_s": round(wall, 3)}
 
 
-def rss_mb(pid: int) -> float | None:
+def rss_mb(pid: int) -> tuple[float, float, float] | None:
+    """(VmRSS, RssAnon, RssFile) of ``pid`` in MB: RssAnon is the heap and the buffers (what a
+    leak grows); RssFile is pages of mapped files (the libraries' code, as it is first run)."""
     try:
+        fields = {}
         for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
-                return int(line.split()[1]) / 1024.0
-    except OSError:
+            key, _, rest = line.partition(":")
+            if key in ("VmRSS", "RssAnon", "RssFile"):
+                fields[key] = int(rest.split()[0]) / 1024.0
+        return fields["VmRSS"], fields.get("RssAnon", float("nan")), fields.get("RssFile", float("nan"))
+    except (OSError, KeyError, ValueError, IndexError):
         return None
-    return None
+
+
+def _floors(samples: list[tuple[float, float]], minutes: float) -> list[tuple[int, float]]:
+    """Each whole minute's lowest sample (from 20 s on): after a trial's collection and
+    malloc_trim, without the trial's transient buffers, i.e. what stays."""
+    out = []
+    for m in range(1, int(minutes) + 1):
+        win = [v for t, v in samples if max(20.0, 60.0 * (m - 1)) <= t < 60.0 * m]
+        if win:
+            out.append((m, min(win)))
+    return out
+
+
+def _slope_per_hour(floors: list[tuple[int, float]]) -> float | None:
+    if len(floors) < 3:
+        return None
+    ms = [m for m, _ in floors]
+    vs = [v for _, v in floors]
+    mm, mv = sum(ms) / len(ms), sum(vs) / len(vs)
+    return round(60.0 * sum((a - mm) * (b - mv) for a, b in zip(ms, vs, strict=True)) / sum((a - mm) ** 2 for a in ms), 2)
 
 
 def soak(minutes: float, rate: int, seed: int, config: str | None) -> dict:
@@ -73,6 +100,8 @@ def soak(minutes: float, rate: int, seed: int, config: str | None) -> dict:
         cmd += ["--config", config]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     samples: list[tuple[float, float]] = []
+    anon: list[tuple[float, float]] = []
+    files: list[tuple[float, float]] = []
     stop = threading.Event()
 
     def sample() -> None:
@@ -80,7 +109,10 @@ def soak(minutes: float, rate: int, seed: int, config: str | None) -> dict:
         while not stop.is_set():
             v = rss_mb(proc.pid)
             if v is not None:
-                samples.append((time.monotonic() - t0, v))
+                t = time.monotonic() - t0
+                samples.append((t, v[0]))
+                anon.append((t, v[1]))
+                files.append((t, v[2]))
             stop.wait(2.0)
 
     th = threading.Thread(target=sample, daemon=True)
@@ -103,6 +135,12 @@ def soak(minutes: float, rate: int, seed: int, config: str | None) -> dict:
         if later:
             by_minute.append(round(later[0], 1))
     doc["rss_mb_by_minute"] = by_minute
+    # each minute's floor, and the floors' least-squares slope: growth that keeps its slope is
+    # a leak; RssFile grows once when a library's code first runs (bounded by its size)
+    for key, series in (("rss", samples), ("rss_anon", anon), ("rss_file", files)):
+        floors = _floors(series, minutes)
+        doc[f"{key}_mb_floor_by_minute"] = [round(v, 1) for _, v in floors]
+        doc[f"{key}_mb_floor_slope_per_hour"] = _slope_per_hour(floors)
     return doc
 
 
@@ -155,6 +193,11 @@ def main(argv: list[str] | None = None) -> int:
         ("detector rate", f"{det['rate_hz_achieved']} Hz (config {det['rate_hz_config']:g} Hz)", ""),
         ("RSS start / end / max", f"{s['rss_mb_start']} / {s['rss_mb_end']} / {s['rss_mb_max']} MB", "no growth"),
         ("RSS by minute", " ".join(str(v) for v in s["rss_mb_by_minute"]) + " MB", ""),
+        ("RSS floor by minute", " ".join(str(v) for v in s["rss_mb_floor_by_minute"]) + " MB", ""),
+        ("  RssAnon floor", " ".join(str(v) for v in s["rss_anon_mb_floor_by_minute"]) + " MB", "flat"),
+        ("  RssFile floor", " ".join(str(v) for v in s["rss_file_mb_floor_by_minute"]) + " MB", ""),
+        ("floor slope RSS / anon / file", f"{s['rss_mb_floor_slope_per_hour']} / {s['rss_anon_mb_floor_slope_per_hour']} / "
+                                          f"{s['rss_file_mb_floor_slope_per_hour']} MB/h", "anon ~0"),
         ("jitter", "; ".join(f"{k}: {v}" for k, v in s["jitter"].items() if k != "idle_gc"), ""),
     ]
     if "cold_start" in result:

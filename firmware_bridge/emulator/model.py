@@ -13,8 +13,11 @@ Per DOF, each update step:
   raw = more closed) produces ``FORCE_ACT = stiffness * (contact_raw - angle)``;
 * force stop: while closing, reaching FORCE_SET stops the DOF (STATUS FORCE_REACHED);
   reaching ``stall_force_raw`` first stops it as STALL_STOP and latches ERROR.STALL;
-* current: ``i = i_idle + i_move (moving) + k_force * |force|``; above CURRENT_LIMIT the DOF
-  stops (OVER_CURRENT_STOP) and latches ERROR.OVER_CURRENT;
+* current: ``i = i_idle + i_move (moving) + k_force * |force|`` while the DOF closes into the
+  object; otherwise (opening: the contact pushes its way; force-stopped, latched, at rest)
+  the force term is ``k_force * min(|force|, FORCE_SET)``: a larger external load is carried
+  by the self-locking linear actuator; above
+  CURRENT_LIMIT the DOF stops (OVER_CURRENT_STOP) and latches ERROR.OVER_CURRENT;
 * thermal: ``dT/dt = heat_c_per_a2s * i^2 - (T - ambient_c) / thermal_tau_s``; above
   ``over_temp_c`` the DOF stops (ACTUATOR_FAULT) and latches ERROR.OVER_TEMPERATURE;
 * latched errors hold the DOF still until CLEAR_ERROR (over-temperature re-latches while
@@ -159,6 +162,14 @@ class HandModel:
         pen = np.where(np.isnan(self.contact_raw), 0.0, self.contact_raw - angle)
         return self.stiffness * np.maximum(pen, 0.0)
 
+    def _motor_load(self, force: np.ndarray, closing: np.ndarray) -> np.ndarray:
+        """The force the motor works against: all of it while it closes into the object; a
+        DOF that opens has the contact pushing its way; one that does not move (force-stopped,
+        latched, at rest) holds at most its FORCE_SET, and a larger external load (the object
+        pressed into the finger) is carried by the self-locking linear actuator."""
+        f = np.abs(force)
+        return np.where(closing, f, np.minimum(f, self.force_set))
+
     def _at_rest(self) -> bool:
         """No DOF can move: each is at its target, force-stopped/held, or latched."""
         free = (self.errors == 0) & ~self._held & (self.speed_set > 0)
@@ -167,7 +178,7 @@ class HandModel:
     def _rest(self, dt: float) -> None:
         p = self.params
         self.force = self._contact_force(self.angle)
-        self.current_a = p.i_idle_a + p.k_force_a_per_raw * np.abs(self.force)
+        self.current_a = p.i_idle_a + p.k_force_a_per_raw * self._motor_load(self.force, np.zeros(N, dtype=bool))
         oc = (self.current_a * 1000.0 > self.current_limit_ma) & (self.errors & int(ErrorBit.OVER_CURRENT) == 0)
         self.errors[oc] |= int(ErrorBit.OVER_CURRENT)
         self.status[oc] = int(StatusCode.OVER_CURRENT_STOP)
@@ -211,7 +222,8 @@ class HandModel:
         self.angle = np.clip(new_angle, R.RAW_MIN, R.RAW_MAX)
         self.force = force
         moving = np.abs(move) > 1e-9
-        self.current_a = p.i_idle_a + np.where(moving, p.i_move_a, 0.0) + p.k_force_a_per_raw * np.abs(force)
+        self.current_a = (p.i_idle_a + np.where(moving, p.i_move_a, 0.0)
+                          + p.k_force_a_per_raw * self._motor_load(force, active & ~self._held & closing))
         oc = (self.current_a * 1000.0 > self.current_limit_ma) & (self.errors & int(ErrorBit.OVER_CURRENT) == 0)
         if np.any(oc):
             self.errors[oc] |= int(ErrorBit.OVER_CURRENT)

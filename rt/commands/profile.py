@@ -41,7 +41,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rt.report import _clean, cpu_info, plot_latency, write_json
+    from rt.report import cpu_info, json_safe, plot_latency, write_json
     from rt.session import RunOptions, Session
 
     if args.frames < 10:
@@ -83,7 +83,7 @@ def run(args: argparse.Namespace) -> int:
         doc["histogram_png"] = str(png.resolve())
         write_json(args.report / "profile.json", doc)
     if args.json:
-        print(json.dumps(_clean(doc)))
+        print(json.dumps(json_safe(doc)))
         return 0
     print(f"{doc['source']}: {doc['frames']} frames at {doc['rate_hz']} Hz, budget {doc['budget_ms']:.2f} ms, "
           f"deadline misses {doc['deadline_misses']}, skipped slots {doc['skipped_slots']}")

@@ -107,15 +107,18 @@ def run(args: argparse.Namespace) -> int:
         f"frame-to-command p50 {lat['frame_to_command_ms']['p50_ms']} ms p99 {lat['frame_to_command_ms']['p99_ms']} ms"
     )
     if args.json:
-        from rt.report import _clean
+        from rt.report import json_safe
 
         print(summary, file=sys.stderr)
-        print(json.dumps(_clean(report)))
+        print(json.dumps(json_safe(report)))
     else:
         print(summary)
     if args.report is not None:
         where = f"report folder: {args.report.resolve()} ({', '.join(p.name for p in files)})"
         print(where, file=sys.stderr if args.json else sys.stdout)
+    if report.get("stopped_reason"):
+        print(f"prosthand run: session stopped early: {report['stopped_reason']}", file=sys.stderr)
+        return 3
     return 0
 
 

@@ -18,6 +18,7 @@ class Feedback:
     status: Any = None
     bus_ok: bool = True
     age_s: float = 0.0
+    hand_fault: bool = False  # an error latched in the hand (ERROR register non-zero)
 
 
 def as_feedback(fb: Any, now_s: float) -> Feedback | None:
@@ -27,7 +28,8 @@ def as_feedback(fb: Any, now_s: float) -> Feedback | None:
         return fb
     if hasattr(fb, "faulted") and hasattr(fb, "t_ns"):
         age = math.inf if fb.t_ns < 0 else now_s - fb.t_ns * 1e-9
-        return Feedback(fb.angles_rad, fb.forces_n, fb.status, not fb.faulted, age)
+        return Feedback(fb.angles_rad, fb.forces_n, fb.status, not fb.faulted, age,
+                        bool(getattr(fb, "hand_fault", False)))
     raise TypeError(f"feedback must be Feedback, HandFeedback or None, got {type(fb).__name__}")
 
 

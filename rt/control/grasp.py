@@ -18,7 +18,13 @@ States (``State``)::
                 reached that. All DOFs locked/done, or control.tighten_timeout_s -> HOLD
     HOLD        the final pose; after control.hold_s the event ``grasp_done``
     RELEASE     after ``request_release()``: to control.open_pose; event ``released`` on arrival
-    SAFE        after a hand bus error: the open pose, latched until ``reset()``
+    SAFE        after a hand bus error, or an error latched in the hand (feedback.hand_fault:
+                over-current, over-temperature, stall): the open pose, latched until ``reset()``
+
+With control.max_force_n > 0 (off by default), a locked DOF pushed past it (the object
+pressed into the finger as the wrist moves on) yields: its command opens (up to control.yield_rate_deg_s, in proportion to the
+excess) until the force is below
+(event ``dof_yield``), so the actuator does not run into its current limit.
 
 Every step's command is rate-limited to control.max_rate_deg_s and clipped into the
 hand's limits (from the angle map), so it always converts to register values.
@@ -31,7 +37,8 @@ Safety:
   the last wrist position is used; longer -> INTENT/GRASPING hold the last pose
   (``angles_rad = None``) with event ``tracking_lost``, until ``tracking_regained``.
   TIGHTENING/HOLD/RELEASE act on force feedback and go on.
-* ``feedback.bus_ok`` False -> SAFE with event ``bus_error`` (also logged as a warning).
+* ``feedback.bus_ok`` False -> SAFE with event ``bus_error`` (also logged as a warning);
+  ``feedback.hand_fault`` -> SAFE with event ``hand_fault``.
 * TIGHTENING only advances on feedback younger than control.feedback_max_age_s.
 """
 
@@ -78,6 +85,8 @@ class GraspController:
         self.hand_side = hand_side
         self.event_log = events  # optional rt.events.EventLog
         self.force_threshold_n = float(c.force_threshold_n)
+        self.max_force_n = float(c.max_force_n)
+        self.yield_rate = math.radians(float(c.yield_rate_deg_s))
         self.extra_rad = math.radians(float(c.extra_contraction_deg))
         self.max_rate = math.radians(float(c.max_rate_deg_s))
         self.tighten_rate = math.radians(float(c.tighten_rate_deg_s))
@@ -99,6 +108,7 @@ class GraspController:
         self._final = np.zeros(6)
         self._extra = np.zeros(6)
         self._lock_angle = np.zeros(6)
+        self._yield_reported = np.zeros(6, dtype=bool)
         self._dof_state = np.zeros(6, dtype=np.int64)
         self._wrist = np.zeros(3)
         self._objects: dict[str, SceneObject] = {}
@@ -129,6 +139,7 @@ class GraspController:
         self._release_requested = False
         self._dof_state[:] = FREE
         self._extra[:] = 0.0
+        self._yield_reported[:] = False
         self.d_m: float | None = None
 
     def update_objects(self, objects: Sequence[SceneObject], now: float | None = None) -> None:
@@ -163,6 +174,11 @@ class GraspController:
     def locked(self) -> np.ndarray:
         return self._dof_state == LOCKED
 
+    def locked_into(self, out: np.ndarray) -> np.ndarray:
+        """``locked`` written into ``out`` (bool [6]; no allocation, for per-frame telemetry)."""
+        np.equal(self._dof_state, LOCKED, out=out)
+        return out
+
     @property
     def extra_rad_per_dof(self) -> np.ndarray:
         return self._extra.copy()
@@ -191,6 +207,10 @@ class GraspController:
             log.warning(msg)
             self._event(events, now, "bus_error", state=self.state.value)
             self._enter(events, now, State.SAFE)
+        if self.state is not State.SAFE and fb is not None and fb.hand_fault:
+            log.warning("hand fault (an error latched in the hand): safe state (open pose)")
+            self._event(events, now, "hand_fault", state=self.state.value)
+            self._enter(events, now, State.SAFE, reason="hand_fault")
         if self.state is State.SAFE:
             self._cmd[:] = self.open_pose
             self._have_cmd = True
@@ -236,9 +256,12 @@ class GraspController:
                 self._commit(events, now, committed)
         if self.state is State.GRASPING:
             self._grasping(events, now, fb if fresh else None)
+            self._yield_overload(events, now, dt, fb if fresh else None)
         elif self.state is State.TIGHTENING:
             self._tightening(events, now, dt, fb if fresh else None)
+            self._yield_overload(events, now, dt, fb if fresh else None)
         elif self.state is State.HOLD:
+            self._yield_overload(events, now, dt, fb if fresh else None)
             if not self._done_reported and now - self._state_since >= self.hold_s:
                 self._event(events, now, "grasp_done", locked=self.locked.tolist(),
                             extra_deg=np.round(np.degrees(self._extra), 3).tolist())
@@ -277,6 +300,7 @@ class GraspController:
             self._event(events, now, "library_warning", message=res.warning)
         self._dof_state[:] = FREE
         self._extra[:] = 0.0
+        self._yield_reported[:] = False
         self._d_ref = math.inf
         self._d_ref_t = now
         self._enter(events, now, State.GRASPING, target=committed, class_name=obj.class_name,
@@ -287,6 +311,26 @@ class GraspController:
         self._lock_angle[j] = fb.angles_rad[j]
         self._event(events, now, "dof_locked", dof=j, force_n=round(float(fb.forces_n[j]), 3),
                     angle_deg=round(math.degrees(float(fb.angles_rad[j])), 3), state=self.state.value)
+
+    def _yield_overload(self, events: list[ControlEvent], now: float, dt: float, fb: Feedback | None) -> None:
+        """A locked DOF pushed past ``max_force_n`` opens at up to ``yield_rate`` (its lock
+        angle with it) until the force is below again: the grip yields instead of the actuator
+        running into its current limit (the hand latches OVER_CURRENT and stops)."""
+        if fb is None or self.max_force_n <= 0.0:
+            return
+        lim = self.limits
+        for j in range(6):
+            if self._dof_state[j] == LOCKED and fb.forces_n[j] > self.max_force_n:
+                # in proportion to the excess (full rate at twice the ceiling): a stiff object
+                # is not let go of in one step
+                excess = min((fb.forces_n[j] - self.max_force_n) / self.max_force_n, 1.0)
+                a = self._lock_angle[j] - lim.close_sign[j] * self.yield_rate * excess * dt
+                self._lock_angle[j] = min(max(a, lim.lo_rad[j]), lim.hi_rad[j])
+                self._target[j] = self._lock_angle[j]
+                if not self._yield_reported[j]:
+                    self._yield_reported[j] = True
+                    self._event(events, now, "dof_yield", dof=j, force_n=round(float(fb.forces_n[j]), 3),
+                                state=self.state.value)
 
     def _grasping(self, events: list[ControlEvent], now: float, fb: Feedback | None) -> None:
         obj = self.target_obj
