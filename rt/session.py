@@ -121,10 +121,12 @@ class TrialRecord:
     duration_s: float | None = None
     r2: float | None = None
     rmse_deg: float | None = None
-    r2_per_dof: list[float | None] | None = None
-    rmse_deg_per_dof: list[float | None] | None = None
-    r2_all_samples: float | None = None  # every GRASPING frame, contact-stopped DOFs included
-    rmse_deg_all_samples: float | None = None
+    r2_per_dof: list[float] | None = None
+    rmse_deg_per_dof: list[float] | None = None
+    # each DOF only up to where contact stopped it (its own grasping stage; see finish_trial)
+    r2_to_contact: float | None = None
+    rmse_deg_to_contact: float | None = None
+    r2_per_dof_to_contact: list[float | None] | None = None
     decision_doc: float | None = None
     decision_time_s: float | None = None
     spacing_m: float | None = None
@@ -725,13 +727,15 @@ class Pipeline:
             # observed value makes a constant observed DOF exactly 0 (no round-off spread)
             obs = t.actual[rows] - t.actual[rows[0]]
             tgt = t.target[rows] - t.actual[rows[0]]
-            a = anthropomorphism(obs, tgt)
-            tr.r2_all_samples = round(float(a.r2), 4)
-            tr.rmse_deg_all_samples = round(math.degrees(a.rmse), 4)
-            # the metric: each DOF over its grasping stage, which ends where contact stops that
-            # finger (the object is in the way of F(D) from there on; grip tightening holds it)
-            window = ~t.locked[rows]
-            tr.r2, tr.rmse_deg, tr.r2_per_dof, tr.rmse_deg_per_dof = _metric_per_dof(obs, tgt, window)
+            a = anthropomorphism(obs, tgt)  # the paper's metric: every GRASPING frame, all DOFs
+            tr.r2 = round(float(a.r2), 4)
+            tr.rmse_deg = round(math.degrees(a.rmse), 4)
+            tr.r2_per_dof = [round(float(x), 4) for x in a.r2_per_dof]
+            tr.rmse_deg_per_dof = [round(math.degrees(float(x)), 4) for x in a.rmse_per_dof]
+            # beside it: each DOF only up to where contact stopped that finger (from there the
+            # object, not F(D), sets its angle), which one early-stopped DOF cannot swamp
+            tr.r2_to_contact, tr.rmse_deg_to_contact, tr.r2_per_dof_to_contact, _ = _metric_per_dof(
+                obs, tgt, ~t.locked[rows])
             d = t.d_m[rows]
             span = d[0] - d.min()
             doc = (d[0] - d) / span * 100.0 if span > 0 else np.zeros_like(d)

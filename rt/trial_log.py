@@ -46,7 +46,7 @@ class TrialLog:
         self._decided = 0
         self._decided_right = 0
         self._r2 = array("d")
-        self._r2_all = array("d")
+        self._r2_contact = array("d")
         self._rmse_sum = 0.0
         self._rmse_n = 0
         self._dur_sum = 0.0
@@ -71,9 +71,9 @@ class TrialLog:
         r2 = record.get("r2")
         if r2 is not None and math.isfinite(r2):
             self._r2.append(float(r2))
-        r2a = record.get("r2_all_samples")
+        r2a = record.get("r2_to_contact")
         if r2a is not None and math.isfinite(r2a):
-            self._r2_all.append(float(r2a))
+            self._r2_contact.append(float(r2a))
         rmse = record.get("rmse_deg")
         if rmse is not None and math.isfinite(rmse):
             self._rmse_sum += float(rmse)
@@ -121,7 +121,7 @@ class TrialLog:
             "intent_accuracy": self._decided_right / self._decided if self._decided else None,
             "r2_mean": sum(r2) / n if n else None,
             "r2_median": _median(r2),
-            "r2_all_samples_median": _median(self._r2_all),
+            "r2_to_contact_median": _median(self._r2_contact),
             "rmse_deg_mean": self._rmse_sum / self._rmse_n if self._rmse_n else None,
             "duration_s_mean": mean_d,
             "duration_s_std": std_d,

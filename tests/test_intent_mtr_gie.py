@@ -162,8 +162,20 @@ def test_vertical_motion_has_no_side():
 
 def test_no_object_on_the_users_side():
     est = MtrGie(commit_frames=1, min_travel_m=0.0)
-    est.reset([SceneObject("r", "cup", (0.3, 0.4, 0.7))])
+    est.reset([SceneObject("r", "cup", (0.3, 0.4, 0.7)), SceneObject("s", "fork", (0.35, 0.4, 0.8))])
     pts = np.stack([np.full(10, 0.1), np.full(10, 0.4), np.linspace(0.2, 0.5, 10)], axis=1)
+    e = feed(est, pts)
+    assert e.running is None and e.reason == NO_OBJECT_ON_SIDE
+
+
+def test_a_lone_object_is_the_estimate_on_either_side_once_the_table_is_confirmed():
+    pts = np.stack([np.full(10, 0.1), np.full(10, 0.4), np.linspace(0.2, 0.5, 10)], axis=1)
+    est = MtrGie(commit_frames=1, min_travel_m=0.0)
+    est.reset([SceneObject("r", "cup", (0.3, 0.4, 0.7))])
+    e = feed(est, pts)
+    assert e.running == "r" and e.reason == OK
+    est.reset([SceneObject("r", "cup", (0.3, 0.4, 0.7))])
+    est.objects_confirmed = False  # a second object may yet appear: the side rule holds
     e = feed(est, pts)
     assert e.running is None and e.reason == NO_OBJECT_ON_SIDE
 

@@ -12,7 +12,8 @@ from rt.intent import MtrGie, SceneObject
 
 
 def reference_target(p0, d, objs, side=1.0):
-    """Eq. 9 directly: left of the line (n_s = d x y_hat), nearest to the line."""
+    """Eq. 9 directly: left of the line (n_s = d x y_hat), nearest to the line; a lone
+    object on either side."""
     d = d / np.linalg.norm(d)
     ns = np.cross(d, [0.0, 1.0, 0.0])
     best, best_dist, margins = None, math.inf, []
@@ -23,6 +24,8 @@ def reference_target(p0, d, objs, side=1.0):
         margins.append((abs(s), dist))
         if s > 0 and dist < best_dist:
             best, best_dist = i, dist
+    if best is None and len(objs) == 1:
+        best = 0  # a lone object is the target on either side (MtrGie, objects confirmed)
     return best, margins
 
 

@@ -1,4 +1,4 @@
-"""A trial's R²/RMSE: each DOF over its grasping stage, which ends where contact stops it."""
+"""A trial's r2_to_contact: each DOF over its grasping stage, which ends where contact stops it."""
 
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ def test_a_dof_stopped_by_contact_is_measured_up_to_the_contact():
     assert r2_j[0] == pytest.approx(free[0], abs=1e-4)
     assert r2 == pytest.approx(np.mean(free + [want4]), abs=1e-4)
     assert e_deg > 0
-    # over every frame the stopped thumb swamps the trial (what r2_all_samples shows)
+    # over every frame (the report's r2) the stopped thumb swamps the trial
     all_thumb = r2_score(obs[:, 4], tgt[:, 4])
     assert all_thumb < want4 - 1.0
 

@@ -52,7 +52,10 @@ Degenerate cases (each gives ``running = None`` with a ``reason``, or a fallback
   of the spread) or two (nearly) parallel planes -> the line falls back to the
   principal axis of the samples (total least squares), ``line_method = "pca"``;
 * a vertical line (motion along y: no left/right) -> ``vertical_line``;
-* no object on the user's side -> ``no_object_on_side``.
+* no object on the user's side -> ``no_object_on_side``; with exactly one (confirmed)
+  object on the table that object is the estimate all the same: there is nothing to tell
+  it apart from, and a reach that curves in from the side (the pre-grasp point is beside
+  the object) would otherwise hold the decision back to the last part of the reach.
 """
 
 from __future__ import annotations
@@ -330,8 +333,11 @@ class MtrGie:
                 best_d2 = d2
                 best = i
         if best < 0:
-            e.reason = NO_OBJECT_ON_SIDE
-            return None
+            if obj.shape[0] == 1 and self.objects_confirmed:
+                best = 0  # the only object on the table: the side cannot tell it from another
+            else:
+                e.reason = NO_OBJECT_ON_SIDE
+                return None
         e.reason = OK
         self._best = best
         return self._ids[best]
