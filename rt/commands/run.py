@@ -14,12 +14,17 @@ REPORT_KEYS_HELP = (
     "report.json keys (docs/runtime.md): format, version, mode, fast, seed, rate_hz, config, created_utc, "
     "host{cpu_model, cores, ...}, notes[], trials[{index, object, intended, decided, success, success_reason, "
     "outcome, duration_s, r2, rmse_deg, r2_per_dof, rmse_deg_per_dof, decision_doc, decision_time_s, spacing_m, "
-    "layout, objects, frames, grasp_samples, locked_dofs, trial_time_s}], summary{trials, successes, success_rate, "
-    "intent_accuracy, r2_mean, r2_median, rmse_deg_mean, duration_s_mean, duration_s_std}, latency{clock, rate_hz, budget_ms, "
+    "layout, objects, frames, grasp_samples, locked_dofs, r2_to_contact, rmse_deg_to_contact, r2_per_dof_to_contact, "
+    "trial_time_s}], trials_not_held, logs{trials, events, write_errors, events_not_written}, summary{trials, successes, "
+    "success_rate, intent_accuracy, r2_mean, r2_median, r2_to_contact_median, rmse_deg_mean, duration_s_mean, "
+    "duration_s_std}, latency{clock, rate_hz, budget_ms, "
     "frames, deadline_misses, skipped_slots, late_starts, p50_ms, p95_ms, p99_ms, max_ms, per_stage{stage: {n, "
     "p50_ms, p95_ms, p99_ms, max_ms, mean_ms}}, frame_to_command_ms{...}, misses_by_stage}, hand_bus{frames, "
-    "retries, errors, timeouts, ...}, detector{...}, degrade{...}, jitter{...}, selftest{ok, checks}, "
-    "startup{process_to_first_command_s, ...}, wall_s, events{counts, log}, plots[]"
+    "retries, errors, timeouts, ..., hand_faults, clear_errors, max_temp_c}, detector{...}, degrade{...}, jitter{...}, "
+    "selftest{ok, checks}, startup{process_to_first_command_s, ...}, stopped_reason, wall_s, events{counts, log}, "
+    "plots[]. With --report DIR the session also writes DIR/trials.jsonl and DIR/events.jsonl as it runs. "
+    "Exit status: 0; 1 with a one-line reason on bad input or a failed start-up; 2 on a usage error; 3 when a hand fault did not "
+    "clear within hand.fault_recovery_s (the report is written all the same)"
 )
 
 
