@@ -192,7 +192,7 @@ class HandIO:
         self._read_health = getattr(hand, "read_health", None)
         self.hand_faults = 0  # times an error latched in the hand
         self.clears = 0  # CLEAR_ERROR writes
-        self.max_temp_c = float("nan")
+        self.max_temp_c: float | None = None  # hottest actuator read
         self._errors = np.zeros(6, dtype=np.int64)
         self._clear_requested = False
         self._fb_status_due = False
@@ -389,7 +389,7 @@ class HandIO:
     def _check_health(self, errors: np.ndarray, temp_c: np.ndarray) -> None:
         """Events when errors latch in the hand (``hand.fault``) and when none is left."""
         t_max = float(np.max(temp_c))
-        if not self.max_temp_c >= t_max:
+        if self.max_temp_c is None or t_max > self.max_temp_c:
             self.max_temp_c = t_max
         new = errors & ~self._errors
         if np.any(new):
@@ -455,7 +455,7 @@ class HandIO:
             "faulted": self.faulted,
             "hand_faults": self.hand_faults,
             "clear_errors": self.clears,
-            "max_temp_c": None if self.max_temp_c != self.max_temp_c else self.max_temp_c,
+            "max_temp_c": self.max_temp_c,
         }
         hand_stats = getattr(self.hand, "stats", None)
         if callable(hand_stats):

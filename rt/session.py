@@ -1190,7 +1190,7 @@ class Session:
                         pipe.ring.release(pipe.slot)
                         pipe.slot = -1
             stop_children(warm_children)  # a session that failed or was stopped while they ran
-            self.events.flush()
+            self.events.close()
             self.trial_log.close()
             release_gc_freeze()
             if handlers_installed:
@@ -1248,10 +1248,7 @@ class Session:
                                         timeout_s=timeout_s)
         pipe.events.log(self.clock.now_ns(), "hand.safe_open", written=ok)
         if self.fast:
-            # let the emulated hand arrive (simulated time, lockstep bus cycles)
-            for _ in range(int(0.6 * self.rate)):
-                self.clock.advance_ns(pipe.loop.period_ns)
-                pipe.hand_io.cycle()
+            self._wait_hand(pipe, 0.6)  # let the emulated hand arrive (simulated time)
 
     def _recover_hand(self, pipe: Pipeline) -> bool:
         """After an error latched in the hand: keep it open (cooling, no load) and write
@@ -1438,7 +1435,7 @@ class Session:
             "host": cpu_info(),
             "notes": notes,
             "trials": tlog.records(),
-            "trials_not_held": 0 if tlog.path is not None and not tlog.write_errors else tlog.dropped,
+            "trials_not_held": tlog.not_held,
             "summary": tlog.summary(),
             "logs": {"trials": None if tlog.path is None else tlog.path.name,
                      "events": None if self.events.sink is None else self.events.sink.name,

@@ -23,6 +23,7 @@ import os
 from array import array
 from collections import deque
 from pathlib import Path
+from statistics import median
 from typing import IO, Any
 
 from rt.events import open_log_file
@@ -100,12 +101,19 @@ class TrialLog:
             self._fh = None
 
     # ------------------------------------------------------------------ reading
+    @property
+    def _complete_on_disk(self) -> bool:
+        return self.path is not None and self.write_errors == 0
+
+    @property
+    def not_held(self) -> int:
+        """Trials finished but not in ``records()``."""
+        return 0 if self._complete_on_disk else self.dropped
+
     def records(self) -> list[dict[str, Any]]:
         """Every trial (read back from the file when there is one), else the held ones."""
-        if self.path is not None and self.write_errors == 0:
-            if self._fh is not None:
-                self._fh.flush()
-            with self.path.open(encoding="utf-8") as fh:
+        if self._complete_on_disk:
+            with self.path.open(encoding="utf-8") as fh:  # add() flushed every line
                 return [json.loads(line) for line in fh if line.strip()]
         return list(self._recent)
 
@@ -120,17 +128,10 @@ class TrialLog:
             "success_rate": self._successes / self._judged if self._judged else None,
             "intent_accuracy": self._decided_right / self._decided if self._decided else None,
             "r2_mean": sum(r2) / n if n else None,
-            "r2_median": _median(r2),
-            "r2_to_contact_median": _median(self._r2_contact),
+            "r2_median": median(r2) if n else None,
+            "r2_to_contact_median": median(self._r2_contact) if self._r2_contact else None,
             "rmse_deg_mean": self._rmse_sum / self._rmse_n if self._rmse_n else None,
             "duration_s_mean": mean_d,
             "duration_s_std": std_d,
         }
 
-
-def _median(values: array) -> float | None:
-    v = sorted(values)
-    n = len(v)
-    if not n:
-        return None
-    return v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2])

@@ -162,7 +162,7 @@ class HandModel:
         pen = np.where(np.isnan(self.contact_raw), 0.0, self.contact_raw - angle)
         return self.stiffness * np.maximum(pen, 0.0)
 
-    def _motor_load(self, force: np.ndarray, closing: np.ndarray) -> np.ndarray:
+    def _motor_load(self, force: np.ndarray, closing: np.ndarray | bool) -> np.ndarray:
         """The force the motor works against: all of it while it closes into the object; a
         DOF that opens has the contact pushing its way; one that does not move (force-stopped,
         latched, at rest) holds at most its FORCE_SET, and a larger external load (the object
@@ -178,7 +178,7 @@ class HandModel:
     def _rest(self, dt: float) -> None:
         p = self.params
         self.force = self._contact_force(self.angle)
-        self.current_a = p.i_idle_a + p.k_force_a_per_raw * self._motor_load(self.force, np.zeros(N, dtype=bool))
+        self.current_a = p.i_idle_a + p.k_force_a_per_raw * self._motor_load(self.force, False)
         oc = (self.current_a * 1000.0 > self.current_limit_ma) & (self.errors & int(ErrorBit.OVER_CURRENT) == 0)
         self.errors[oc] |= int(ErrorBit.OVER_CURRENT)
         self.status[oc] = int(StatusCode.OVER_CURRENT_STOP)

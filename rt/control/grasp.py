@@ -256,12 +256,9 @@ class GraspController:
                 self._commit(events, now, committed)
         if self.state is State.GRASPING:
             self._grasping(events, now, fb if fresh else None)
-            self._yield_overload(events, now, dt, fb if fresh else None)
         elif self.state is State.TIGHTENING:
             self._tightening(events, now, dt, fb if fresh else None)
-            self._yield_overload(events, now, dt, fb if fresh else None)
         elif self.state is State.HOLD:
-            self._yield_overload(events, now, dt, fb if fresh else None)
             if not self._done_reported and now - self._state_since >= self.hold_s:
                 self._event(events, now, "grasp_done", locked=self.locked.tolist(),
                             extra_deg=np.round(np.degrees(self._extra), 3).tolist())
@@ -271,6 +268,9 @@ class GraspController:
             if not self._done_reported and fresh and np.all(np.abs(fb.angles_rad - self.open_pose) <= self.tol_rad):
                 self._event(events, now, "released")
                 self._done_reported = True
+
+        if self.state in (State.GRASPING, State.TIGHTENING, State.HOLD):
+            self._yield_overload(events, now, dt, fb if fresh else None)
 
         # rate limit from the last command (or the measured pose on the first command)
         if not self._have_cmd:
