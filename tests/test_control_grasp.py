@@ -255,7 +255,7 @@ def test_unknown_target_and_library_default_warning():
 
 
 def test_hand_io_feedback_is_accepted():
-    from rt.hand_io import HandFeedback
+    from rt.runtime.hand_io import HandFeedback
 
     ctrl = GraspController(cfg(), library(), AngleMap.load())
     ctrl.reset([OBJ])
@@ -350,7 +350,7 @@ def test_wrist_stopping_short_of_d_min_ends_grasping():
 def test_a_jump_of_the_committed_target_is_not_taken():
     """Objects are static: after the commit a far-off new estimate of the target (the hand
     itself in the object's box) must not make D jump; a small refinement is taken."""
-    from rt.events import EventLog
+    from rt.runtime.events import EventLog
 
     log = EventLog()
     c = cfg(max_target_shift_m=0.03)

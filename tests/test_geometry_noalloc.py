@@ -15,14 +15,8 @@ from rt.geometry.depth_window import depth_window
 from rt.geometry.kmeans import kmeans2, select_label
 from rt.geometry.marker import MarkerTracker, largest_blob, marker_mask
 from rt.geometry.object_shape import complete_hidden_depth, object_shape
-from rt.geometry.support_plane import (
-    TAIL,
-    above_plane,
-    fit_support_plane,
-    object_shape_on_plane,
-    run_filter,
-    split_gap,
-)
+from rt.geometry.plane_box import TAIL, object_shape_on_plane, run_filter
+from rt.geometry.support_plane import above_plane, fit_support_plane, split_gap
 from rt.geometry.synthetic_scene import Cuboid, render_scene
 from rt.perception.objects import ObjectEstimator
 

@@ -8,17 +8,19 @@ import numpy as np
 import pytest
 
 from rt.geometry.object_shape import complete_hidden_depth, complete_hidden_depth_np
-from rt.geometry.support_plane import (
+from rt.geometry.plane_box import (
     TAIL,
     _extents,
-    above_plane,
-    above_plane_np,
-    fit_support_plane,
-    fit_support_plane_np,
     object_shape_on_plane,
     object_shape_on_plane_np,
     run_filter,
     run_filter_np,
+)
+from rt.geometry.support_plane import (
+    above_plane,
+    above_plane_np,
+    fit_support_plane,
+    fit_support_plane_np,
     split_gap,
     split_gap_np,
 )

@@ -10,9 +10,9 @@ import numpy as np
 
 from firmware_bridge.registers import ErrorBit, StatusCode
 from rt.cli import main
-from rt.clock import SimClock
 from rt.control.feedback import Feedback
-from rt.hand_io import HandIO
+from rt.runtime.clock import SimClock
+from rt.runtime.hand_io import HandIO
 from rt.sim.world import SimWorld
 
 

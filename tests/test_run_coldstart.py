@@ -8,8 +8,8 @@ import time
 
 import pytest
 
-from rt import warmup
 from rt.cli import main
+from rt.runtime import warmup
 
 
 def test_hand_is_commanded_before_the_detector_path_is_ready(monkeypatch: pytest.MonkeyPatch, tmp_path) -> None:

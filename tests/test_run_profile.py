@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 
 from rt.cli import main
-from rt.clock import SimClock
+from rt.runtime.clock import SimClock
 from rt.sim.camera import SimCamera
 from rt.sim.world import SimWorld
 

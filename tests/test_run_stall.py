@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from rt.config import load_config
-from rt.hand_io import KIND_CODE
+from rt.runtime.hand_io import KIND_CODE
 from rt.session import RunOptions, Session
 
 

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rt.clock import MonotonicClock, SimClock, make_clock
-from rt.loop import FixedRateLoop, Stage
+from rt.runtime.clock import MonotonicClock, SimClock, make_clock
+from rt.runtime.loop import FixedRateLoop, Stage
 
 
 class OvershootClock(SimClock):

@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rt.deadline import DeadlineMonitor, Level
-from rt.events import EventLog
+from rt.runtime.deadline import DeadlineMonitor, Level
+from rt.runtime.events import EventLog
 
 P = 33_333_333
 M = 2_000_000

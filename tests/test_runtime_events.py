@@ -1,10 +1,10 @@
-"""rt.events.EventLog: bounded to the first and the last events, counts every event."""
+"""rt.runtime.events.EventLog: bounded to the first and the last events, counts every event."""
 
 from __future__ import annotations
 
 import threading
 
-from rt.events import EventLog
+from rt.runtime.events import EventLog
 from rt.session import events_summary
 
 

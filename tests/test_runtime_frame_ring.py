@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from rt.camera.base import Frame, Intrinsics
-from rt.frame_ring import FrameRing
+from rt.runtime.frame_ring import FrameRing
 
 INTR = Intrinsics(8, 4, 5.0, 5.0, 4.0, 2.0)
 

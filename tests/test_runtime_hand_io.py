@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from firmware_bridge.errors import HandTimeoutError, HandValueError
-from rt.clock import MonotonicClock, SimClock
-from rt.hand_io import CommandMailbox, HandCommand, HandIO
+from rt.runtime.clock import MonotonicClock, SimClock
+from rt.runtime.hand_io import CommandMailbox, HandCommand, HandIO
 
 
 class FakeHand:

@@ -10,7 +10,7 @@ from types import SimpleNamespace
 
 import pytest
 
-from rt.jitter import (
+from rt.runtime.jitter import (
     IdleCollector,
     apply_cpu_affinity,
     apply_gc_freeze,

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rt.clock import SimClock
-from rt.deadline import DeadlineMonitor
-from rt.loop import FixedRateLoop, Stage, StallInjector, percentiles
+from rt.runtime.clock import SimClock
+from rt.runtime.deadline import DeadlineMonitor
+from rt.runtime.loop import FixedRateLoop, Stage, StallInjector, percentiles
 
 
 def _cost(clock: SimClock, ns: int, log: list, name: str):

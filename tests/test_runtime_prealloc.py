@@ -1,4 +1,4 @@
-"""rt.prealloc.committed: values as asked, and the memory resident at allocation."""
+"""rt.runtime.prealloc.committed: values as asked, and the memory resident at allocation."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rt.prealloc import committed
+from rt.runtime.prealloc import committed
 
 SMAPS = Path("/proc/self/smaps")
 

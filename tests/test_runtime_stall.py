@@ -6,11 +6,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from rt.clock import SimClock
-from rt.deadline import DeadlineMonitor, Level
-from rt.events import EventLog
-from rt.hand_io import HandCommand, HandIO
-from rt.loop import FixedRateLoop, Stage, StallInjector
+from rt.runtime.clock import SimClock
+from rt.runtime.deadline import DeadlineMonitor, Level
+from rt.runtime.events import EventLog
+from rt.runtime.hand_io import HandCommand, HandIO
+from rt.runtime.loop import FixedRateLoop, Stage, StallInjector
 from tests.test_runtime_hand_io import FakeHand
 
 RATE = 30

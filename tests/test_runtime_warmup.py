@@ -1,4 +1,4 @@
-"""rt.warmup: the cold-cache warm-up children compile exactly what the session will call."""
+"""rt.runtime.warmup: the cold-cache warm-up children compile exactly what the session will call."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ from typing import Any
 import numba
 import pytest
 
-import rt.geometry.support_plane as support_plane
+import rt.geometry.plane_box as plane_box
 import rt.perception.objects as objects
-from rt import warmup
+from rt.runtime import warmup
 
 
 def _recorder(calls: list[tuple[Any, ...]]):
@@ -28,7 +28,7 @@ def test_shape_child_compiles_the_signature_estimate_uses(monkeypatch: pytest.Mo
     assert len(seen_by_estimate) == 1, "the synthetic frame must take the support-plane path"
 
     seen_by_child: list[tuple[Any, ...]] = []
-    monkeypatch.setattr(support_plane, "object_shape_on_plane", _recorder(seen_by_child))
+    monkeypatch.setattr(plane_box, "object_shape_on_plane", _recorder(seen_by_child))
     warmup.warm_shape_kernel()
     assert seen_by_child == seen_by_estimate  # same numba types: the child's cache entry is the one used
 
@@ -129,7 +129,7 @@ def test_cold_start_forks_renderer_and_detector_children(monkeypatch: pytest.Mon
 
 
 def test_spawned_child_fallback_runs_a_job_at_its_niceness() -> None:
-    # the fallback when the process already runs threads: a fresh ``python -m rt.warmup JOB NICE``
+    # the fallback when the process already runs threads: a fresh ``python -m rt.runtime.warmup JOB NICE``
     child = warmup.SpawnedChild("shape", nice=5)
     assert child.job == "shape" and child.args[-2:] == ["shape", "5"]
     assert child.wait(120) == 0

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 
 from rt.camera.base import CameraSource, Frame, Intrinsics
-from rt.clock import MonotonicClock, SimClock
 from rt.errors import CameraEndOfStream, CameraError
-from rt.frame_ring import FrameRing
-from rt.workers import CameraGrabber, DetectorWorker
+from rt.runtime.clock import MonotonicClock, SimClock
+from rt.runtime.frame_ring import FrameRing
+from rt.runtime.workers import ArrivalSchedule, CameraGrabber, DetectorWorker
 
 INTR = Intrinsics(8, 4, 5.0, 5.0, 4.0, 2.0)
 
@@ -37,10 +37,27 @@ class ListCamera(CameraSource):
         return Frame(i, i / 30, np.full((4, 8, 3), i, np.uint8), np.full((4, 8), i, np.uint16), INTR)
 
 
+class CaptureStamps(ArrivalSchedule):
+    """Frames stamped with their own capture time (as the SIL rig does)."""
+
+    def capture_time_ns(self, frame, arrival_ns):
+        return int(frame.timestamp_s * 1e9)
+
+
+class DueEvery(ArrivalSchedule):
+    """Lockstep: frame k is due at k * ``period_ns`` on ``clock``."""
+
+    def __init__(self, clock, period_ns):
+        self.clock, self.period_ns = clock, period_ns
+
+    def frame_due(self, last_index):
+        return (last_index + 1) * self.period_ns <= self.clock.now_ns()
+
+
 def test_grabber_copies_frames_counts_errors_and_stops_at_end():
     clock = SimClock()
     ring = FrameRing(3, 4, 8)
-    grab = CameraGrabber(ListCamera(5, bad=2), ring, clock, time_of=lambda f, a: int(f.timestamp_s * 1e9))
+    grab = CameraGrabber(ListCamera(5, bad=2), ring, clock, schedule=CaptureStamps())
     results = [grab.grab_once() for _ in range(6)]
     assert results == [True, True, True, True, True, False]
     assert grab.frames == 4 and grab.errors == 1 and grab.end_of_stream
@@ -54,8 +71,7 @@ def test_grabber_in_lockstep_never_reads_before_a_frame_is_due():
     clock = SimClock()
     ring = FrameRing(3, 4, 8)
     cam = ListCamera(10)
-    grab = CameraGrabber(cam, ring, clock, time_of=lambda f, a: a,
-                         frame_ready=lambda last: (last + 1) * 1000 <= clock.now_ns())
+    grab = CameraGrabber(cam, ring, clock, schedule=DueEvery(clock, 1000))
     assert grab.grab_once() and grab.frames == 1  # frame 0 due at t = 0
     assert grab.grab_once() and grab.frames == 1  # frame 1 due at 1000 ns: not yet
     clock.advance_ns(1000)

@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from rt.cli import main
-from rt.service import Notifier, notify_address, unit_text
+from rt.runtime.service import Notifier, notify_address, unit_text
 
 
 def _bound(path_or_abstract: str) -> socket.socket:

@@ -1,4 +1,4 @@
-"""Bounded session logs: rt.trial_log.TrialLog and EventLog's sink."""
+"""Bounded session logs: rt.runtime.trial_log.TrialLog and EventLog's sink."""
 
 from __future__ import annotations
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from rt.errors import ProsthandError
-from rt.events import EventLog
-from rt.trial_log import TrialLog
+from rt.runtime.events import EventLog
+from rt.runtime.trial_log import TrialLog
 
 
 def _record(i: int, **kw) -> dict:

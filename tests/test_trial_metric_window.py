@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from rt.metrics import r2_score, rmse
-from rt.session import _metric_per_dof
+from rt.session.trial import metric_per_dof as _metric_per_dof
 
 
 def _trial(n: int = 40, lock_at: int = 12):

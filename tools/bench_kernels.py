@@ -43,13 +43,8 @@ from rt.geometry.marker import (  # noqa: E402
     marker_mask_np,
 )
 from rt.geometry.object_shape import object_shape, object_shape_np  # noqa: E402
-from rt.geometry.support_plane import (  # noqa: E402
-    TAIL,
-    fit_support_plane,
-    fit_support_plane_np,
-    object_shape_on_plane,
-    object_shape_on_plane_np,
-)
+from rt.geometry.plane_box import TAIL, object_shape_on_plane, object_shape_on_plane_np  # noqa: E402
+from rt.geometry.support_plane import fit_support_plane, fit_support_plane_np  # noqa: E402
 from rt.geometry.synthetic_scene import Cuboid, Cylinder, Sphere, render_scene  # noqa: E402
 from rt.perception.objects import ObjectEstimator  # noqa: E402
 

@@ -41,8 +41,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rt.report import cpu_info, json_safe, plot_latency, write_json
+    from rt.runtime.host import cpu_info
+    from rt.runtime.jsonout import json_safe, write_json
     from rt.session import RunOptions, Session
+    from rt.session.plots import plot_latency
 
     if args.frames < 10:
         raise ProsthandError(f"--frames {args.frames}: need at least 10 frames")

@@ -80,7 +80,7 @@ def _sim_source(cfg: Any) -> CameraSource:
         from rt.sim.world import SimWorld
     except ImportError as exc:  # pragma: no cover - rt.sim ships with the package
         raise CameraError(f"--source sim: the SIL world is not available ({exc})") from exc
-    from rt.clock import SimClock
+    from rt.runtime.clock import SimClock
 
     world = SimWorld.from_config(cfg)
     world.new_trial(0, 0.0)

@@ -21,7 +21,7 @@ REPORT_KEYS_HELP = (
     "frames, deadline_misses, skipped_slots, late_starts, p50_ms, p95_ms, p99_ms, max_ms, per_stage{stage: {n, "
     "p50_ms, p95_ms, p99_ms, max_ms, mean_ms}}, frame_to_command_ms{...}, misses_by_stage}, hand_bus{frames, "
     "retries, errors, timeouts, ..., hand_faults, clear_errors, max_temp_c}, detector{...}, degrade{...}, jitter{...}, "
-    "selftest{ok, checks}, startup{process_to_first_command_s, ...}, stopped_reason, wall_s, events{counts, log}, "
+    "rig{kind, camera, detector, hand, simulated_camera, simulated_detector, emulated_hand, ground_truth}, selftest{ok, checks}, startup{process_to_first_command_s, ...}, stopped_reason, wall_s, events{counts, log}, "
     "plots[]. With --report DIR the session also writes DIR/trials.jsonl and DIR/events.jsonl as it runs. "
     "Exit status: 0; 1 with a one-line reason on bad input or a failed start-up; 2 on a usage error; 3 when a hand fault did not "
     "clear within hand.fault_recovery_s (the report is written all the same)"
@@ -70,7 +70,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rt.session import RunOptions, Session, camera_available, write_report
+    from rt.rigs.hardware import camera_available
+    from rt.session import RunOptions, Session, write_report
 
     cfg = load_config(args.config)
     if args.inject_stall_ms is not None and args.inject_stall_ms <= 0:
@@ -112,7 +113,7 @@ def run(args: argparse.Namespace) -> int:
         f"frame-to-command p50 {lat['frame_to_command_ms']['p50_ms']} ms p99 {lat['frame_to_command_ms']['p99_ms']} ms"
     )
     if args.json:
-        from rt.report import json_safe
+        from rt.runtime.jsonout import json_safe
 
         print(summary, file=sys.stderr)
         print(json.dumps(json_safe(report)))

@@ -10,7 +10,7 @@ from pathlib import Path
 
 from rt.config import load_config
 from rt.errors import ConfigError, ProsthandError
-from rt.service import UNIT_NAME, unit_path, unit_text
+from rt.runtime.service import UNIT_NAME, unit_path, unit_text
 
 
 def register(sub: argparse._SubParsersAction) -> None:

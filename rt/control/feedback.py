@@ -22,7 +22,7 @@ class Feedback:
 
 
 def as_feedback(fb: Any, now_s: float) -> Feedback | None:
-    """Accept a :class:`Feedback`, an ``rt.hand_io.HandFeedback`` (t_ns on the loop clock,
+    """Accept a :class:`Feedback`, an ``rt.runtime.hand_io.HandFeedback`` (t_ns on the loop clock,
     ``faulted``), or None. A HandFeedback that was never filled (t_ns < 0) has infinite age."""
     if fb is None or isinstance(fb, Feedback):
         return fb

@@ -83,7 +83,7 @@ class GraspController:
         self.library = library
         self.limits = HandLimits.from_angle_map(angle_map)
         self.hand_side = hand_side
-        self.event_log = events  # optional rt.events.EventLog
+        self.event_log = events  # optional rt.runtime.events.EventLog
         self.force_threshold_n = float(c.force_threshold_n)
         self.max_force_n = float(c.max_force_n)
         self.yield_rate = math.radians(float(c.yield_rate_deg_s))

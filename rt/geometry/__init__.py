@@ -4,8 +4,8 @@ numpy reference (``*_np``) that the tests hold them equal to.
 Modules: ``deproject`` (paper eq. 1, robust depth sample, box -> point cloud),
 ``depth_window`` (depth threshold segmentation), ``kmeans`` (k = 2 object/background split),
 ``object_shape`` (position and PCA-aligned 3D size, hidden-depth completion),
-``support_plane`` (table plane RANSAC, points above it, plane-aligned box, k-means split
-gap, isolated-point filter), ``marker`` (white-marker wrist
+``support_plane`` (table plane RANSAC, points above it, k-means split gap),
+``plane_box`` (the plane-aligned object box, isolated-point filter), ``marker`` (white-marker wrist
 tracking), ``hand_angles`` (palm plane and the alpha angles); ``synthetic_scene`` ray-casts
 RGB-D test scenes (tests and benchmarks only). Kernels write into
 caller-provided, preallocated outputs and allocate nothing. See docs/perception.md.

@@ -49,16 +49,18 @@ from rt.geometry.object_shape import (
     object_shape,
     object_shape_np,
 )
-from rt.geometry.support_plane import (
+from rt.geometry.plane_box import (
     TAIL,
-    above_plane,
-    above_plane_np,
-    fit_support_plane,
-    fit_support_plane_np,
     object_shape_on_plane,
     object_shape_on_plane_np,
     run_filter,
     run_filter_np,
+)
+from rt.geometry.support_plane import (
+    above_plane,
+    above_plane_np,
+    fit_support_plane,
+    fit_support_plane_np,
     split_gap,
     split_gap_np,
 )

@@ -43,9 +43,9 @@ class _WallClock:
 
 
 class SimCamera(CameraSource):
-    """See the module docstring. ``clock``: an ``rt.clock`` clock (None = host monotonic)."""
+    """See the module docstring. ``clock``: an ``rt.runtime.clock`` clock (None = host monotonic)."""
 
-    def __init__(self, world: SimWorld, clock=None, fps: int = 30) -> None:  # noqa: ANN001 - rt.clock.Clock
+    def __init__(self, world: SimWorld, clock=None, fps: int = 30) -> None:  # noqa: ANN001 - rt.runtime.clock.Clock
         if fps not in (30, 60, 90):
             raise CameraError(f"SimCamera: fps must be 30, 60 or 90, got {fps}")
         self.world = world

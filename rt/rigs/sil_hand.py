@@ -2,7 +2,7 @@
 
 A real hand is separate hardware: its firmware never competes with the controller for the
 host's CPU or Python's GIL. ``HandProcess`` gives the SIL emulator the same property: a
-child process (``python -m rt.sim_hand``) runs ``firmware_bridge.emulator.HandModel`` +
+child process (``python -m rt.rigs.sil_hand``) runs ``firmware_bridge.emulator.HandModel`` +
 ``EmulatorServer`` on a pty whose symlink the parent opens with the real ``InspireHand``
 bridge. Both processes read the same ``CLOCK_MONOTONIC`` (the model's default clock).
 
@@ -29,7 +29,7 @@ from rt.errors import ProsthandError
 
 
 def child_main(argv: list[str] | None = None) -> int:  # pragma: no cover - runs in the child
-    ap = argparse.ArgumentParser(prog="python -m rt.sim_hand")
+    ap = argparse.ArgumentParser(prog="python -m rt.rigs.sil_hand")
     ap.add_argument("--link", required=True)
     ap.add_argument("--protocol", default="native")
     ap.add_argument("--baud", type=int, default=115200)
@@ -120,7 +120,7 @@ class ModelProxy:
 class HandProcess:
     def __init__(self, link: str | Path, protocol: str = "native", baud: int = 115200, hand_id: int = 1,
                  seed: int = 0, start_timeout_s: float = 30.0) -> None:
-        self.cmd = [sys.executable, "-m", "rt.sim_hand", "--link", str(link), "--protocol", protocol,
+        self.cmd = [sys.executable, "-m", "rt.rigs.sil_hand", "--link", str(link), "--protocol", protocol,
                     "--baud", str(int(baud)), "--hand-id", str(int(hand_id)), "--seed", str(int(seed))]
         self.start_timeout_s = start_timeout_s
         self._proc: subprocess.Popen | None = None
@@ -129,7 +129,7 @@ class HandProcess:
 
     def start(self) -> HandProcess:
         self._proc = subprocess.Popen(self.cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True,
-                                      cwd=str(Path(__file__).resolve().parents[1]))
+                                      cwd=str(Path(__file__).resolve().parents[2]))
         box: list[str] = []
         reader = threading.Thread(target=lambda: box.append(self._proc.stdout.readline()), daemon=True)
         reader.start()

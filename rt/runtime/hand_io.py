@@ -33,9 +33,10 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from rt.clock import Clock
-from rt.events import EventLog
-from rt.prealloc import committed
+from rt.runtime.clock import Clock
+from rt.runtime.events import EventLog
+from rt.runtime.host import boottime_s
+from rt.runtime.prealloc import committed
 
 try:  # the bridge is part of the distribution; keep hand_io importable on its own
     from firmware_bridge.errors import BridgeError, HandValueError
@@ -45,12 +46,6 @@ except ImportError:  # pragma: no cover
 
     class HandValueError(BridgeError, ValueError):  # type: ignore[no-redef]
         pass
-
-
-def boottime_s() -> float:
-    """Seconds since boot (CLOCK_BOOTTIME; the time base of a process's start time)."""
-    clk = getattr(time, "CLOCK_BOOTTIME", time.CLOCK_MONOTONIC)
-    return time.clock_gettime(clk)
 
 
 KINDS = ("track", "safe_stop", "safe_open", "pose")

@@ -23,9 +23,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rt.clock import Clock
-from rt.deadline import DeadlineMonitor, Level
-from rt.prealloc import committed
+from rt.runtime.clock import Clock
+from rt.runtime.deadline import DeadlineMonitor, Level
+from rt.runtime.prealloc import committed
 
 SUPPORTED_RATES_HZ = (30, 60, 90)
 

@@ -26,7 +26,7 @@ from enum import IntEnum
 
 import numpy as np
 
-from rt.events import EventLog
+from rt.runtime.events import EventLog
 
 
 class Level(IntEnum):

@@ -26,8 +26,8 @@ from pathlib import Path
 from statistics import median
 from typing import IO, Any
 
-from rt.events import open_log_file
-from rt.report import json_safe
+from rt.runtime.events import open_log_file
+from rt.runtime.jsonout import json_safe
 
 TRIALS_FILE = "trials.jsonl"
 

@@ -3,7 +3,7 @@
 With an empty numba cache (first start after an install or update) the session's kernels
 are compiled by child processes that ``start_background_warmup`` forks at the top of
 ``Session.run``, before the session starts any thread (a forked child inherits the
-imported interpreter; where ``os.fork`` is not usable, ``python -m rt.warmup JOB``):
+imported interpreter; where ``os.fork`` is not usable, ``python -m rt.runtime.warmup JOB``):
 
 - ``render-raycast`` / ``render-frame`` (SIL only): one SIL frame rendered with the other
   half of the renderer's kernels skipped, so each child compiles half (``warm_renderer``),
@@ -44,10 +44,10 @@ if TYPE_CHECKING:
 
 
 def _detector_path_dispatchers() -> list:
-    from rt.geometry import deproject, kmeans, object_shape, support_plane
+    from rt.geometry import deproject, kmeans, object_shape, plane_box, support_plane
 
     names = [
-        (support_plane, "object_shape_on_plane"), (support_plane, "fit_support_plane"),
+        (plane_box, "object_shape_on_plane"), (support_plane, "fit_support_plane"),
         (kmeans, "kmeans2"), (object_shape, "object_shape"), (deproject, "deproject_box"),
     ]
     return [getattr(m, n) for m, n in names if hasattr(m, n)]
@@ -128,7 +128,7 @@ def warm_object_estimator(width: int = 640, height: int = 480, skip_shape_kernel
 def warm_shape_kernel() -> None:
     """Compile ``object_shape_on_plane`` with exactly the argument types ``estimate`` passes
     (the estimator's own buffers and settings; a horizontal plane under a small box)."""
-    from rt.geometry.support_plane import object_shape_on_plane
+    from rt.geometry.plane_box import object_shape_on_plane
     from rt.perception.objects import ObjectEstimator
 
     est = ObjectEstimator()
@@ -197,7 +197,7 @@ def _init_numba_target() -> None:
 
 class ForkedChild:
     """A warm-up child made with ``os.fork``: it inherits the interpreter with numpy, numba
-    and the project already imported (a fresh ``python -m rt.warmup`` pays ~1 s of imports
+    and the project already imported (a fresh ``python -m rt.runtime.warmup`` pays ~1 s of imports
     and numba set-up first). Same ``poll`` / ``wait`` / ``kill`` as ``subprocess.Popen``."""
 
     def __init__(self, job: str, fn: Callable[[], None], nice: int = 0) -> None:
@@ -229,7 +229,7 @@ class ForkedChild:
         deadline = None if timeout is None else time.monotonic() + timeout
         while self.poll() is None:
             if deadline is not None and time.monotonic() >= deadline:
-                raise subprocess.TimeoutExpired(f"rt.warmup {self.job}", timeout)
+                raise subprocess.TimeoutExpired(f"rt.runtime.warmup {self.job}", timeout)
             time.sleep(0.01)
         return int(self.returncode)
 
@@ -242,14 +242,14 @@ class ForkedChild:
 
 
 class SpawnedChild(subprocess.Popen):
-    """A warm-up child started as ``python -m rt.warmup JOB`` (no ``os.fork``, or threads
+    """A warm-up child started as ``python -m rt.runtime.warmup JOB`` (no ``os.fork``, or threads
     already running)."""
 
     def __init__(self, job: str, nice: int = 0) -> None:
         self.job = job
-        root = str(Path(__file__).resolve().parents[1])
+        root = str(Path(__file__).resolve().parents[2])
         # the child renices itself (no preexec_fn: not safe once threads run)
-        super().__init__([sys.executable, "-m", "rt.warmup", job, str(int(nice))], cwd=root,
+        super().__init__([sys.executable, "-m", "rt.runtime.warmup", job, str(int(nice))], cwd=root,
                          stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
 
 
@@ -263,7 +263,7 @@ def start_background_warmup(sil_camera_width: int | None = None) -> list[Child]:
     when the cache is warm.
 
     Forked while the process has a single thread (the session calls this before it starts
-    any); otherwise, or without ``os.fork``, fresh ``python -m rt.warmup JOB`` processes
+    any); otherwise, or without ``os.fork``, fresh ``python -m rt.runtime.warmup JOB`` processes
     (no renderer children then: the session compiles the renderer itself)."""
     jobs: list[tuple[str, Callable[[], None], int]] = []
     if cache_is_cold():
@@ -303,7 +303,7 @@ class DeferredDetectorPath:
         if any(c.poll() is None for c in self.children):
             return False
         warm_object_estimator()
-        from rt.hand_io import boottime_s
+        from rt.runtime.host import boottime_s
 
         self.ready_boottime_s = boottime_s()
         return True

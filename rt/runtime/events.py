@@ -92,7 +92,7 @@ class EventLog:
 
     def flush(self) -> int:
         """Write the events logged since the last flush to the sink; returns how many."""
-        from rt.report import json_safe
+        from rt.runtime.jsonout import json_safe
 
         with self._lock:
             items, self._pending = self._pending, []

@@ -1,6 +1,4 @@
-"""Session reports: ``report.json`` and PNG plots (matplotlib, Agg backend).
-
-The keys of ``report.json`` are documented in docs/runtime.md ("report.json"). Plots:
+"""A session's PNG plots (matplotlib, Agg backend), written beside ``report.json``:
 
 - ``angles.png``: actual (read back over the bus) vs target F(D) angles over DoC (%), one
   panel per DOF, one line pair per trial;
@@ -11,13 +9,8 @@ The keys of ``report.json`` are documented in docs/runtime.md ("report.json"). P
 
 from __future__ import annotations
 
-import json
-import math
-import os
-import platform
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
@@ -37,48 +30,6 @@ class TrialTrace:
     committed_t_s: float | None = None
     committed: str | None = None
     intended: str | None = None
-
-
-def cpu_info() -> dict[str, Any]:
-    model = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.lower().startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    try:
-        usable = len(os.sched_getaffinity(0))
-    except AttributeError:  # pragma: no cover - non-Linux
-        usable = os.cpu_count() or 0
-    return {"cpu_model": model, "cores": os.cpu_count() or 0, "usable_cores": usable,
-            "python": platform.python_version(), "platform": platform.platform()}
-
-
-def json_safe(obj: Any) -> Any:
-    """JSON-safe: numpy scalars/arrays to Python, NaN/inf to None."""
-    if isinstance(obj, dict):
-        return {str(k): json_safe(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [json_safe(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return json_safe(obj.tolist())
-    if isinstance(obj, (np.integer,)):
-        return int(obj)
-    if isinstance(obj, (np.floating, float)):
-        f = float(obj)
-        return None if math.isnan(f) or math.isinf(f) else f
-    if isinstance(obj, np.bool_):
-        return bool(obj)
-    return obj
-
-
-def write_json(path: str | Path, doc: dict[str, Any]) -> Path:
-    p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(json.dumps(json_safe(doc), indent=2) + "\n", encoding="utf-8")
-    return p
 
 
 def _plt():

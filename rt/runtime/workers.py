@@ -1,9 +1,12 @@
 """Threads beside the loop: the camera grabber and the object-detector worker.
 
 ``CameraGrabber`` reads a ``CameraSource`` on its own thread (the only place that blocks on
-the camera) and copies each frame into the ``FrameRing``. ``time_of(frame, arrival_ns)``
-maps a frame to its capture time on the loop clock (SIL: the simulated capture time; a real
-camera: the host arrival time, see docs/runtime.md).
+the camera) and copies each frame into the ``FrameRing``. When frames are read, when they
+are published and which capture time they carry is the ``FrameSchedule``'s business (the
+session's rig implements it): ``capture_time_ns(frame, arrival_ns)`` maps a frame to its
+capture time on the loop clock (SIL: the simulated capture time; a real camera: the host
+arrival time, see docs/runtime.md). ``ArrivalSchedule`` is the plain one: read as fast as
+the source delivers, publish on arrival, stamp the arrival time.
 
 ``DetectorWorker`` runs ``fn(frame) -> result`` (detector + object estimation) on the newest
 frame at its own rate (config ``models.detector_rate_hz``; objects are static while the
@@ -18,17 +21,60 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
 from rt.camera.base import CameraSource, Frame
-from rt.clock import Clock
 from rt.errors import CameraEndOfStream, CameraError, ProsthandError
-from rt.events import EventLog
-from rt.frame_ring import FrameRing
-from rt.hand_io import boottime_s
-from rt.prealloc import committed
+from rt.runtime.clock import Clock
+from rt.runtime.events import EventLog
+from rt.runtime.frame_ring import FrameRing
+from rt.runtime.host import boottime_s
+from rt.runtime.prealloc import committed
+
+
+class FrameSchedule(Protocol):
+    """When the camera grabber reads, publishes and stamps frames (a session's rig)."""
+
+    def capture_time_ns(self, frame: Frame, arrival_ns: int) -> int:
+        """The frame's capture time on the loop clock."""
+        ...
+
+    def next_capture_ns(self, last_index: int) -> int | None:
+        """Real time: when to read the frame after ``last_index`` (None: the source paces itself)."""
+        ...
+
+    def frame_due(self, last_index: int) -> bool:
+        """Lockstep: whether a read would return at once (never wait inside a stage)."""
+        ...
+
+    def publish_at_ns(self, frame: Frame) -> int | None:
+        """Real time: hold the frame until this loop-clock time (None: publish on arrival)."""
+        ...
+
+    def after_frame(self, frame: Frame) -> None:
+        """Called under the grabber's lock after each read (SIL: contact, the hand's pose)."""
+        ...
+
+
+class ArrivalSchedule:
+    """Read as fast as the source delivers, publish on arrival, stamp the arrival time."""
+
+    def capture_time_ns(self, frame: Frame, arrival_ns: int) -> int:
+        return arrival_ns
+
+    def next_capture_ns(self, last_index: int) -> int | None:
+        return None
+
+    def frame_due(self, last_index: int) -> bool:
+        return True
+
+    def publish_at_ns(self, frame: Frame) -> int | None:
+        return None
+
+    def after_frame(self, frame: Frame) -> None:
+        return None
 
 
 class CameraGrabber:
@@ -37,26 +83,18 @@ class CameraGrabber:
         camera: CameraSource,
         ring: FrameRing,
         clock: Clock,
-        time_of: Callable[[Frame, int], int],
+        schedule: FrameSchedule | None = None,
         events: EventLog | None = None,
         timeout_s: float = 1.0,
         lock: threading.RLock | None = None,
-        next_capture_ns: Callable[[int], int] | None = None,
-        after_frame: Callable[[Frame], None] | None = None,
-        frame_ready: Callable[[int], bool] | None = None,
-        publish_at: Callable[[Frame], int] | None = None,
     ) -> None:
         self.camera = camera
         self.lock = lock if lock is not None else threading.RLock()
-        self.next_capture_ns = next_capture_ns  # last frame index -> next capture time
-        self.after_frame = after_frame  # called under the lock after each frame (SIL: contact)
-        self.frame_ready = frame_ready  # lockstep: would a read return without waiting?
-        self.publish_at = publish_at  # SIL render-ahead: hold the frame until its capture time
+        self.schedule: FrameSchedule = schedule if schedule is not None else ArrivalSchedule()
         self.late_frames = 0  # frames published after their publish time (render too slow)
         self.last_index = -1
         self.ring = ring
         self.clock = clock
-        self.time_of = time_of
         self.events = events if events is not None else EventLog()
         self.timeout_s = float(timeout_s)
         self.frames = 0
@@ -69,13 +107,16 @@ class CameraGrabber:
     def grab_once(self) -> bool:
         """Read one frame into the ring (lockstep use, or the thread body). False at end.
 
-        With ``next_capture_ns`` the wait for the next frame happens before taking
-        ``lock``, so others (trial set-up, the SIL detector) only wait for the copy."""
+        The wait for the schedule's next capture time happens before taking ``lock``, so
+        others (trial set-up, the SIL detector) only wait for the copy."""
+        sched = self.schedule
         if self.clock.simulated:
-            if self.frame_ready is not None and not self.frame_ready(self.last_index):
+            if not sched.frame_due(self.last_index):
                 return True  # lockstep: no frame due yet; never wait inside a stage
-        elif self.next_capture_ns is not None:
-            self.clock.sleep_until_ns(self.next_capture_ns(self.last_index))
+        else:
+            due = sched.next_capture_ns(self.last_index)
+            if due is not None:
+                self.clock.sleep_until_ns(due)
         with self.lock:
             try:
                 frame = self.camera.read(self.timeout_s)
@@ -90,17 +131,17 @@ class CameraGrabber:
                 return True
             self.rendered += 1  # under the lock, where ``first_seq_after_now`` reads it
             self.last_index = frame.index
-            if self.after_frame is not None:
-                self.after_frame(frame)
+            sched.after_frame(frame)
         # outside the lock: the wait for the publish time must not block the lock's other users
-        if self.publish_at is not None and not self.clock.simulated:
-            due = self.publish_at(frame)
-            if self.clock.now_ns() > due:
-                self.late_frames += 1
-            else:
-                self.clock.sleep_until_ns(due)
+        if not self.clock.simulated:
+            due = sched.publish_at_ns(frame)
+            if due is not None:
+                if self.clock.now_ns() > due:
+                    self.late_frames += 1
+                else:
+                    self.clock.sleep_until_ns(due)
         arrival = self.clock.now_ns()
-        self.ring.put(frame, self.time_of(frame, arrival), arrival)
+        self.ring.put(frame, sched.capture_time_ns(frame, arrival), arrival)
         self.frames += 1
         return True
 

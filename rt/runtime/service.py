@@ -130,7 +130,7 @@ def unit_text(
         "# Written by `prosthand service install`; remove with `prosthand service uninstall`.",
         "[Unit]",
         "Description=prosthand vision-driven prosthetic hand controller",
-        "Documentation=file://" + str(Path(__file__).resolve().parents[1] / "docs" / "runtime.md"),
+        "Documentation=file://" + str(Path(__file__).resolve().parents[2] / "docs" / "runtime.md"),
         "StartLimitIntervalSec=0",
     ]
     if not user:

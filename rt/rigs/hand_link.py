@@ -1,0 +1,121 @@
+"""The hand a rig drives: the ``InspireHand`` client on its link, and the emulator behind it
+when the hand is emulated.
+
+Three ways to get one, all speaking the hand's real wire protocol through the real bridge:
+
+- ``HandLink.emulated_in_process``: ``firmware_bridge.emulator`` on a pty in this process
+  (lockstep SIL on a ``SimClock``: the emulator's physics run on the session's clock, the
+  bytes are not paced; a recording profiled without ``hand.port``: real time);
+- ``HandLink.emulated_process``: the emulator in its own process (real-time SIL,
+  ``rt.rigs.sil_hand``), like separate hardware;
+- ``HandLink.configured``: the hand on ``[hand] port`` (serial or CAN).
+"""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from rt.errors import ProsthandError
+
+
+class HandLink:
+    def __init__(self, hand: Any, description: str, emulated: bool, model: Any = None, server: Any = None,
+                 tmp: str | None = None) -> None:
+        self.hand = hand
+        self.description = description
+        self.emulated = emulated
+        self.model = model  # the emulator's HandModel (or its proxy); None for a real hand
+        self.server = server
+        self.tmp = tmp
+
+    @classmethod
+    def emulated_in_process(cls, hand_cfg: Any, angle_map: Any, seed: int = 0, clock: Any = None,
+                            timeout_s: float | None = None) -> HandLink:
+        """The emulator on a pty in this process. ``clock``: a simulated clock (lockstep):
+        the emulator's physics run on it and the bytes are not paced in real time."""
+        from firmware_bridge.emulator import EmulatorServer, HandModel
+
+        tmp = tempfile.mkdtemp(prefix="prosthand-hand-")
+        link = Path(tmp) / "hand"
+        hand_id = int(hand_cfg.id)
+        if clock is not None:
+            def clock_s() -> float:
+                return clock.now_ns() * 1e-9
+
+            model = HandModel(clock=clock_s, hand_id=hand_id)
+            server = EmulatorServer(model, link, protocol=hand_cfg.protocol, baud=int(hand_cfg.baud), hand_id=hand_id,
+                                    faults=None, seed=seed, clock=clock_s, realtime_bytes=False)
+        else:
+            model = HandModel(hand_id=hand_id)
+            server = EmulatorServer(model, link, protocol=hand_cfg.protocol, baud=int(hand_cfg.baud), hand_id=hand_id,
+                                    seed=seed)
+        server.start()
+        hand = _open_served(server, link, hand_cfg, angle_map, timeout_s)
+        return cls(hand, f"EMULATED RH56 (firmware_bridge.emulator, in process) on a pty, {hand_cfg.protocol} protocol",
+                   True, model, server, tmp)
+
+    @classmethod
+    def emulated_process(cls, hand_cfg: Any, angle_map: Any, seed: int = 0) -> HandLink:
+        """The emulator in its own process (``rt.rigs.sil_hand``): it never competes with the
+        controller for the GIL, like a real hand's firmware."""
+        from rt.rigs.sil_hand import HandProcess
+
+        tmp = tempfile.mkdtemp(prefix="prosthand-hand-")
+        link = Path(tmp) / "hand"
+        server = HandProcess(link, protocol=hand_cfg.protocol, baud=int(hand_cfg.baud), hand_id=int(hand_cfg.id),
+                             seed=seed).start()
+        hand = _open_served(server, link, hand_cfg, angle_map, None)
+        return cls(hand, f"EMULATED RH56 (firmware_bridge.emulator, own process) on a pty, {hand_cfg.protocol} protocol",
+                   True, server.model, server, tmp)
+
+    @classmethod
+    def configured(cls, hand_cfg: Any, angle_map: Any, source: str = "<config>") -> HandLink:
+        """The hand on ``[hand] port``."""
+        if not hand_cfg.port:
+            raise ProsthandError(f"{source}: hand.port is empty: configure the hand's serial port (or use --sim)")
+        hand = _open(hand_cfg.port, hand_cfg, angle_map, hand_cfg.transport, None)
+        return cls(hand, f"RH56 on {hand_cfg.port} ({hand_cfg.transport}, {hand_cfg.protocol} protocol)", False)
+
+    def close(self) -> None:
+        """Close the client, stop the emulator, remove the link folder (never raises)."""
+        try:
+            self.hand.close()
+        except Exception:  # noqa: BLE001 - closing must not mask the session's outcome
+            pass
+        if self.server is not None:
+            self.server.stop()
+            self.server = None
+        if self.tmp:
+            for p in Path(self.tmp).glob("*"):
+                try:
+                    p.unlink()
+                except OSError:
+                    pass
+            try:
+                Path(self.tmp).rmdir()
+            except OSError:
+                pass
+            self.tmp = None
+
+
+def _open_served(server: Any, link: Path, hand_cfg: Any, angle_map: Any, timeout_s: float | None) -> Any:
+    """The client on a running emulator's pty; the emulator is stopped if that fails."""
+    try:
+        return _open(str(link), hand_cfg, angle_map, "serial", timeout_s)
+    except BaseException:
+        server.stop()
+        raise
+
+
+def _open(port: str, hand_cfg: Any, angle_map: Any, transport: str, timeout_s: float | None) -> Any:
+    from firmware_bridge import open_hand
+
+    kwargs: dict[str, Any] = {}
+    if transport == "can":
+        kwargs["can_interface"] = hand_cfg.can_interface
+    return open_hand(port, protocol=hand_cfg.protocol, transport=transport, baud=int(hand_cfg.baud),
+                     hand_id=int(hand_cfg.id), calibration=angle_map,
+                     timeout_s=float(hand_cfg.timeout_s) if timeout_s is None else timeout_s,
+                     retries=int(hand_cfg.retries), **kwargs)

@@ -1,0 +1,411 @@
+"""The per-frame pipeline: the components a session runs and the stages of one frame.
+
+Stages (fixed at start, timed in ns by ``rt.runtime.loop``; ``docs/runtime.md``):
+
+==========  ==================================================================
+acquire     the newest camera frame from the ring (lockstep: read the hand back,
+            grab a frame)
+objects     the detector worker's newest result -> stable object ids -> the intent
+            estimator and the controller (lockstep: run the detector when due)
+marker      the white wrist marker -> wrist xyz (camera frame)
+intent      the intent estimator's update on the wrist track
+control     the grasp controller's step: F(D) of the committed target, limits,
+            tightening on the hand's forces
+command     post the command to the hand thread's mailbox (never a stale one; the
+            safe pose at the monitor's safe stop)
+hand        lockstep only: one hand bus cycle
+trial       the trial's phases (``rt.session.trial.TrialFlow``): where a trial ends
+telemetry   optional: one row of the trial's trace (dropped first when late)
+==========  ==================================================================
+
+Threads beside the loop (``rt.runtime``): ``camera`` (``CameraGrabber``, the only blocking
+camera read; the rig's ``FrameSchedule``), ``detector`` (``DetectorWorker`` at
+``models.detector_rate_hz``, running the rig's ``detect``) and ``hand-io`` (``HandIO``
+mailbox). A rig on a simulated clock runs them in lockstep inside the loop thread.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from rt.config import Config
+from rt.errors import ProsthandError
+from rt.intent.base import SceneObject
+from rt.rigs.base import Rig
+from rt.runtime.deadline import DeadlineMonitor, Level
+from rt.runtime.events import EventLog
+from rt.runtime.frame_ring import FrameRing
+from rt.runtime.hand_io import HandCommand, HandFeedback, HandIO
+from rt.runtime.jitter import IdleCollector, apply_sched_fifo
+from rt.runtime.loop import FixedRateLoop, Stage, StallInjector
+from rt.runtime.service import Notifier
+from rt.runtime.workers import CameraGrabber, DetectorWorker
+from rt.session.trial import STATE_CODES, ObjectIds, Trace, TrialFlow, TrialRecord
+
+STAGES_RT = ("acquire", "objects", "marker", "intent", "control", "command", "trial", "telemetry")
+STAGES_LOCKSTEP = ("acquire", "objects", "marker", "intent", "control", "command", "hand", "trial", "telemetry")
+OPTIONAL_STAGES = ("telemetry",)
+
+
+class Pipeline:
+    """The components of a session on ``rig`` and the per-frame stages (module docstring)."""
+
+    def __init__(self, *, cfg: Config, opts: Any, rig: Rig, events: EventLog, rate_hz: int) -> None:
+        from rt.control.grasp import GraspController
+        from rt.geometry.marker import MarkerTracker
+        from rt.gesture.library import GestureLibrary
+        from rt.intent.mtr_gie import MtrGie
+
+        self.cfg = cfg
+        self.opts = opts
+        self.rig = rig
+        self.clock = clock = rig.clock
+        self.events = events
+        self.lockstep = bool(clock.simulated)
+        self.rate_hz = rate_hz
+        self.camera = rig.camera
+        self.hand = rig.hand
+        self.angle_map = rig.angle_map
+        self.lead_ns = int(rig.lead_ns)
+        intr = self.camera.intrinsics
+        self.ring = FrameRing(4, intr.height, intr.width)
+        self.grabber = CameraGrabber(self.camera, self.ring, clock, rig, events, timeout_s=float(cfg.camera.timeout_s),
+                                     lock=rig.lock)
+        self.detector = DetectorWorker(rig.detect, self.ring, clock, float(cfg.models.detector_rate_hz), events,
+                                       lockstep=self.lockstep)
+        period = int(round(1e9 / rate_hz))
+        names = STAGES_LOCKSTEP if self.lockstep else STAGES_RT
+        self.monitor = DeadlineMonitor(period, int(cfg.loop.margin_ms * 1e6), names,
+                                       max_consecutive_misses=int(cfg.loop.max_consecutive_misses),
+                                       recover_frames=int(cfg.loop.recover_frames), events=events)
+        fifo = None
+        if bool(cfg.loop.sched_fifo):
+            def fifo() -> str:
+                return apply_sched_fifo(True, int(cfg.loop.sched_priority))
+        self.hand_io = HandIO(self.hand, clock, max_age_ns=self.monitor.budget_ns, events=events, lockstep=self.lockstep,
+                              poll_s=2.0 / rate_hz,  # commands pace the bus; poll only when they stop
+                              thread_init=fifo)
+        self.tracker = MarkerTracker(intr.width, intr.height)
+        self.intent = MtrGie.from_config(cfg.intent)
+        self.library = GestureLibrary.load(cfg.library.path or None)
+        self.controller = GraspController(cfg.control, self.library, self.angle_map, hand_side=cfg.intent.hand_side,
+                                          events=events)
+        self.ids = ObjectIds()
+        self.gc = IdleCollector()
+        self.notifier = Notifier()
+        self.status_cb: Callable[[], None] | None = None
+        self._last_status_ns = 0
+        stall = None
+        if opts.stall_ms:
+            if opts.stall_stage not in names:
+                raise ProsthandError(f"--inject-stage {opts.stall_stage!r}: not a stage (stages: {', '.join(names)})")
+            stall = StallInjector(opts.stall_stage, int(opts.stall_ms * 1e6), int(opts.stall_every))
+        stages = [Stage(n, getattr(self, f"_st_{n}"), optional=n in OPTIONAL_STAGES) for n in names]
+        self.loop = FixedRateLoop(clock, rate_hz, stages, monitor=self.monitor, idle=self._idle, stall=stall,
+                                  capacity=1 << 17)
+        # per-frame state (preallocated)
+        self.fb = HandFeedback()
+        self.wrist = np.zeros(3)
+        self.wrist_ok = False
+        self.slot = -1
+        self.last_seq = -1
+        self.min_seq = -1
+        self.frame = None
+        self.frame_ns = 0
+        self.have_frame = False
+        self.no_frame = 0
+        self.est = None
+        self.cmd_angles: np.ndarray | None = None
+        self.cmd_state = "INTENT"
+        self._pool = np.zeros((4, 6))
+        self._pool_i = 0
+        self.seq = 0
+        self.det_seen = -1
+        self.trace = Trace(int(rate_hz * (opts.max_trial_s + opts.release_timeout_s + 10)))
+        self.trials = TrialFlow(self)
+        self.stop_requested = False
+        self.first_command_boottime_s: float | None = None
+        self.detector_frames_seen = 0
+        self._intent_objects = 0
+        self.detector_path: Any = None  # rt.runtime.warmup.DeferredDetectorPath while a cold start compiles it
+
+    # ------------------------------------------------------------------ lifecycle
+    def warm_up(self, children: list | None = None) -> float:
+        """Run every per-frame kernel once before the loop (numba JIT compile / cache load,
+        ONNX warm-up) so none of it lands in a budgeted stage; returns the seconds it took.
+
+        ``children``: the warm-up children the session started (cold numba cache). The
+        renderer's is waited for before the first frame. The detector path's are waited for
+        here in lockstep mode (results must not depend on compile times); in real time
+        the loop starts without them and the detector thread is held until they are done
+        and their kernels are loaded (``detector_path``), so the hand is commanded while
+        they compile."""
+        from rt.runtime.warmup import (
+            DeferredDetectorPath,
+            split_children,
+            wait_for,
+            warm_marker_tracker,
+            warm_object_estimator,
+        )
+
+        t = time.perf_counter()
+        render_children, detector_children = split_children(children or [])
+        self._warm_control()
+        wait_for(render_children)
+        with self.rig.lock:
+            frame = self.camera.read(max(2.0, float(self.cfg.camera.timeout_s)))
+            self.ring.put(frame, self.clock.now_ns(), self.clock.now_ns())
+        slot = self.ring.acquire_latest()
+        try:
+            f = self.ring.frame(slot)
+            self.tracker.update(f)
+            warm_marker_tracker(f.intrinsics.width, f.intrinsics.height)  # all of it, marker seen or not
+            if detector_children and not self.lockstep and bool(self.cfg.loop.defer_detector_warmup):
+                self.detector_path = DeferredDetectorPath(detector_children)
+                self.detector.hold_until(self.detector_path.ready)
+            else:
+                wait_for(detector_children)
+                warm_object_estimator()  # both estimator paths: loaded now, never compiled on the detector thread
+                self.detector.fn(f)
+        finally:
+            self.ring.release(slot)
+        self.tracker.reset()
+        self.last_seq = self.ring.published - 1
+        return time.perf_counter() - t
+
+    def _warm_control(self) -> None:
+        # the gesture function F(D) the controller evaluates from GRASPING on (the made-up
+        # reach below does not commit); the types of SGGMFunction.evaluate_into
+        from rt.gesture.sggm import DEGREE, N_DOF, eval_poly6_into
+
+        eval_poly6_into(np.zeros((N_DOF, DEGREE + 1)), 0.0, 1.0, 0.5, np.empty(N_DOF))
+        # the control path: intent estimator and grasp controller on a made-up reach
+        obj = SceneObject("warm-up", "cup", (0.0, 0.1, 0.7), (0.08, 0.1, 0.08))
+        self.intent.reset([obj])
+        self.controller.reset([obj])
+        fb = HandFeedback()
+        fb.angles_rad[:] = self.controller.semi_fist
+        fb.t_ns = self.clock.now_ns()
+        now = self.clock.now_ns() * 1e-9
+        for k in range(12):
+            wrist = np.array([0.25 - 0.02 * k, 0.1, 0.45 + 0.02 * k])
+            est = self.intent.update(now + k / 30, wrist)
+            self.controller.step(now + k / 30, wrist, now + k / 30, est, fb)
+        self.intent.reset([])
+        self.controller.reset([])
+
+    def start_threads(self) -> None:
+        self.hand_io.start()
+        if not self.lockstep:
+            self.grabber.start()
+            self.detector.start()
+
+    def stop_threads(self) -> None:
+        self.detector.stop()
+        self.grabber.stop()
+        self.hand_io.stop()
+
+    def _idle(self, slack_ns: int) -> None:
+        self.notifier.watchdog()
+        self.gc(slack_ns)
+        if self.status_cb is not None and slack_ns > 5_000_000:
+            now = time.monotonic_ns()
+            if now - self._last_status_ns > 250_000_000:
+                self._last_status_ns = now
+                self.status_cb()
+
+    def now_s(self) -> float:
+        return self.clock.now_ns() * 1e-9
+
+    def frame_time_s(self) -> float:
+        return self.frame_ns * 1e-9
+
+    # ------------------------------------------------------------------ trials
+    @property
+    def trial(self) -> TrialRecord | None:
+        return self.trials.record
+
+    @property
+    def phase(self) -> str:
+        return self.trials.phase
+
+    def begin_trial(self, index: int) -> TrialRecord:
+        return self.trials.begin(index)
+
+    def finish_trial(self) -> TrialRecord:
+        return self.trials.finish()
+
+    def new_scene(self) -> None:
+        """Forget everything about the last table (a new trial begins)."""
+        self.ids.reset()
+        self.tracker.reset()
+        self.intent.reset([])
+        self.controller.reset([])
+        self.detector.reset()
+        self.det_seen = -1
+        self.est = None
+        self.trace.reset()
+
+    # ------------------------------------------------------------------ stages
+    def _st_acquire(self, ctx: Any) -> None:
+        if self.lockstep:
+            # read the hand back at this frame's time (nothing is pending: a read-only cycle),
+            # so control sees angles of now, not of the previous frame's write
+            self.hand_io.cycle()
+            self.grabber.grab_once()
+        if self.slot >= 0:
+            self.ring.release(self.slot)
+            self.slot = -1
+        slot = self.ring.acquire_latest(max(self.last_seq, self.min_seq))
+        if slot < 0:
+            self.have_frame = False
+            self.no_frame += 1
+            return
+        self.slot = slot
+        self.have_frame = True
+        self.last_seq = int(self.ring.seq[slot])
+        self.frame_ns = int(self.ring.t_ns[slot])
+        self.frame = self.ring.frame(slot)
+
+    def _st_objects(self, ctx: Any) -> None:
+        if self.lockstep:
+            self.detector.poll(self.clock.now_ns())
+        res = self.detector.latest()
+        phase = self.trials.phase
+        if res is None or res.seq == self.det_seen or res.frame_seq <= self.min_seq or phase == "warming":
+            return
+        self.det_seen = res.seq
+        self.detector_frames_seen += 1
+        n_known = len(self.ids.known)
+        if not self.ids.assign(res.value):
+            return
+        known = self.ids.known
+        if phase == "wait_objects":
+            self.intent.reset(known)
+            self._set_objects_confirmed(False)  # until a second detector result agrees
+            self.controller.reset(known)
+            self._intent_objects = len(known)
+            self.trials.set_phase("reach", objects=[o.id for o in known])
+            return
+        self.controller.update_objects(known, self.now_s())
+        if len(known) == n_known:
+            self._set_objects_confirmed(True)
+        est = self.est
+        if len(known) > n_known and (est is None or (est.committed is None and est.travel_m < 0.05)):
+            # an object missed by the first detection, seen before the reach got going:
+            # restart the estimate with the full table
+            self.intent.reset(known)
+            self.est = None
+            self.events.log(self.clock.now_ns(), "trial.objects_added", self.loop.frames, objects=[o.id for o in known])
+
+    def _set_objects_confirmed(self, ok: bool) -> None:
+        if hasattr(self.intent, "objects_confirmed"):  # MTR-GIE's single-object commit
+            self.intent.objects_confirmed = ok
+
+    def _st_marker(self, ctx: Any) -> None:
+        if not self.have_frame:
+            return
+        w = self.tracker.update(self.frame)
+        if w is None:
+            self.wrist_ok = False
+            return
+        self.wrist[:] = w
+        self.wrist_ok = True
+        if self.trials.phase == "reach":
+            self.trials.wrist_seen(self.wrist, self.frame_ns)
+
+    def _st_intent(self, ctx: Any) -> None:
+        if self.have_frame and self.wrist_ok and self.trials.phase == "reach":
+            self.est = self.intent.update(self.frame_time_s(), self.wrist)
+
+    def _st_control(self, ctx: Any) -> None:
+        self.cmd_angles = None
+        # before the first detection the controller is in INTENT: it holds the semi-fist
+        if not self.have_frame or self.trials.phase in ("done", "idle"):
+            return
+        self.hand_io.feedback(self.fb)
+        cmd = self.controller.step(self.now_s(), self.wrist if self.wrist_ok else None, self.frame_time_s(),
+                                   self.est, self.fb)
+        self.cmd_state = cmd.state
+        self.cmd_angles = cmd.angles_rad
+        for ev in cmd.events:
+            self.trials.control_event(ev)
+
+    def _next_buffer(self, src: np.ndarray) -> np.ndarray:
+        buf = self._pool[self._pool_i]
+        self._pool_i = (self._pool_i + 1) % len(self._pool)
+        buf[:] = src
+        return buf
+
+    def _st_command(self, ctx: Any) -> None:
+        now = self.clock.now_ns()
+        if ctx.level >= Level.SAFE_STOP:
+            tr = self.trials.record
+            if tr is not None and tr.outcome == "running":
+                self.hand_io.feedback(self.fb)
+                hold = self.fb.angles_rad if np.all(np.isfinite(self.fb.angles_rad)) else self.controller.semi_fist
+                self.seq += 1
+                self.hand_io.post(HandCommand(self._next_buffer(self.controller.limits.clip_into(hold, np.empty(6))),
+                                              now, now, self.seq, kind="safe_stop", frame=ctx.n))
+                tr.outcome = "safe_stop"
+                self.events.log(now, "trial.safe_stop", ctx.n, trial=tr.index)
+            return
+        if self.cmd_angles is None:
+            return
+        if not self.monitor.command_allowed(self.frame_ns, now, ctx.n):
+            return
+        self.seq += 1
+        self.hand_io.post(HandCommand(self._next_buffer(self.cmd_angles), self.frame_ns, now, self.seq, frame=ctx.n))
+
+    def _st_hand(self, ctx: Any) -> None:
+        self.hand_io.cycle()
+
+    def _st_trial(self, ctx: Any) -> None:
+        """Session-level stops first (start-up measurements, a stop request, the end of a
+        recording, the frame limit), then the trial's own phases."""
+        trials = self.trials
+        if self.first_command_boottime_s is None and self.hand_io.first_write_boottime_s is not None:
+            self.first_command_boottime_s = self.hand_io.first_write_boottime_s
+            if self.opts.exit_after_first_command:
+                self.stop_requested = True
+        if (self.opts.exit_after_first_detection and self.first_command_boottime_s is not None
+                and self.detector.first_result_boottime_s is not None):
+            self.stop_requested = True
+        if self.stop_requested:
+            trials.end(ctx, "stopped")
+            return
+        if trials.phase == "warming":  # before the first trial of a cold start (Session.run)
+            if self.detector.ready:
+                ctx.stop = True
+            return
+        if self.grabber.end_of_stream and not self.have_frame:
+            self.stop_requested = True  # a finished recording ends the session
+            trials.end(ctx, "end_of_recording")
+            return
+        if self.opts.max_frames is not None and self.loop.frames + 1 >= self.opts.max_frames:
+            trials.end(ctx, "frame_limit")
+            return
+        trials.step(ctx)
+
+    def _st_telemetry(self, ctx: Any) -> None:
+        tr = self.trace
+        if not self.have_frame or tr.n >= tr.capacity or self.trials.phase in ("wait_objects", "warming", "idle", "done"):
+            return
+        i = tr.n
+        tr.t_s[i] = self.frame_time_s()
+        tr.state[i] = STATE_CODES.get(self.cmd_state, -1)
+        tr.running[i] = getattr(self.est, "running", None)
+        fb = self.fb
+        if fb.t_ns >= 0:
+            tr.actual[i] = fb.angles_rad
+            tr.fb_age_s[i] = (self.clock.now_ns() - fb.t_ns) * 1e-9
+        c = self.controller
+        if self.cmd_state == "GRASPING" and c.function is not None and c.d_m is not None:
+            tr.d_m[i] = c.d_m
+            tr.target[i] = c.limits.clip_into(c.function.evaluate(c.d_m), np.empty(6))
+            c.locked_into(tr.locked[i])
+        tr.n += 1

@@ -1,0 +1,368 @@
+"""One trial: its record, its telemetry, its phases, and its metrics.
+
+A trial (``TrialFlow``): ``begin`` (the rig sets up the table, where it knows it) ->
+``wait_objects`` (the first detector result of the new scene) -> ``reach`` (intent + grasp
+control) -> ``grasped`` (the controller's ``grasp_done``, judged by the rig: the SIL
+world's contact rule, or the hand's forces) -> ``release`` -> ``released``. A timeout,
+the deadline monitor's safe stop, a hand or bus fault, or a stop request end it early;
+``TrialFlow.step`` (the pipeline's ``trial`` stage, once per frame) is where a trial ends.
+``finish`` scores it: R² / RMSE of the angles read back over the bus against F(D) over
+the GRASPING frames (``rt.metrics``, the paper's metric), the same per DOF up to contact,
+DoC at the decision and the grasp duration.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from rt.intent.base import SceneObject
+from rt.session.plots import TrialTrace
+
+if TYPE_CHECKING:
+    from rt.session.pipeline import Pipeline
+
+STATE_CODES = {"INTENT": 0, "GRASPING": 1, "TIGHTENING": 2, "HOLD": 3, "RELEASE": 4, "SAFE": 5}
+
+
+@dataclass
+class TrialRecord:
+    index: int
+    object: str | None = None  # intended object's class (SIL) / committed class (real)
+    intended: str | None = None
+    decided: str | None = None
+    success: bool | None = None
+    success_reason: str = ""
+    outcome: str = "running"  # grasp_done | timeout | safe_stop | hand_fault | bus_fault | stopped | no_objects
+    duration_s: float | None = None
+    r2: float | None = None
+    rmse_deg: float | None = None
+    r2_per_dof: list[float] | None = None
+    rmse_deg_per_dof: list[float] | None = None
+    # each DOF only up to where contact stopped it (its own grasping stage; see score_trial)
+    r2_to_contact: float | None = None
+    rmse_deg_to_contact: float | None = None
+    r2_per_dof_to_contact: list[float | None] | None = None
+    decision_doc: float | None = None
+    decision_time_s: float | None = None
+    spacing_m: float | None = None
+    layout: str | None = None
+    objects: list[dict[str, Any]] = field(default_factory=list)
+    frames: int = 0
+    grasp_samples: int = 0
+    locked_dofs: list[int] = field(default_factory=list)
+    t_start_ns: int = 0
+    t_end_ns: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {k: v for k, v in self.__dict__.items() if not k.startswith("t_")}
+        d["trial_time_s"] = round((self.t_end_ns - self.t_start_ns) * 1e-9, 4)
+        return d
+
+
+class ObjectIds:
+    """Stable object ids across detector runs (the head camera turns, so positions move).
+
+    A detection of class c takes the id of the known object of class c when there is
+    exactly one; among several, the nearest within ``match_m``; otherwise a new id
+    (``c``, ``c#2``, ...). ``known`` keeps every object seen in this scene with its latest
+    estimate (a missed detection does not make an object vanish)."""
+
+    def __init__(self, match_m: float = 0.15) -> None:
+        self.match_m = match_m
+        self._known: dict[str, SceneObject] = {}
+
+    @property
+    def known(self) -> list[SceneObject]:
+        return list(self._known.values())
+
+    def reset(self) -> None:
+        self._known = {}
+
+    def class_of(self, oid: str | None) -> str | None:
+        if oid is None:
+            return None
+        o = self._known.get(oid)
+        return o.class_name if o is not None else oid
+
+    def assign(self, found: list[tuple[str, np.ndarray, np.ndarray]]) -> list[SceneObject]:
+        out: list[SceneObject] = []
+        used: set[str] = set()
+        for cls, xyz, size in found:
+            cands = [o for o in self._known.values() if o.class_name == cls and o.id not in used]
+            best = None
+            if len(cands) == 1 and sum(1 for c, _, _ in found if c == cls) == 1:
+                best = cands[0]
+            elif cands:
+                d = [float(np.linalg.norm(np.asarray(o.xyz) - xyz)) for o in cands]
+                i = int(np.argmin(d))
+                best = cands[i] if d[i] < self.match_m else None
+            if best is not None:
+                oid = best.id
+            else:
+                taken = set(self._known) | used
+                oid, n = cls, 2
+                while oid in taken:
+                    oid, n = f"{cls}#{n}", n + 1
+            used.add(oid)
+            obj = SceneObject(oid, cls, tuple(float(v) for v in xyz), tuple(float(v) for v in size))
+            self._known[oid] = obj
+            out.append(obj)
+        return out
+
+
+class Trace:
+    """Per-trial telemetry, preallocated (one row per frame)."""
+
+    def __init__(self, capacity: int) -> None:
+        self.capacity = capacity
+        self.t_s = np.zeros(capacity)
+        self.state = np.zeros(capacity, dtype=np.int8)
+        self.d_m = np.full(capacity, np.nan)
+        self.target = np.full((capacity, 6), np.nan)  # F(D) (rad) while GRASPING
+        self.actual = np.full((capacity, 6), np.nan)  # read back over the bus (rad)
+        self.fb_age_s = np.full(capacity, np.nan)
+        self.locked = np.zeros((capacity, 6), dtype=np.bool_)  # DOF stopped by contact (GRASPING)
+        self.running: list[str | None] = [None] * capacity
+        self.n = 0
+
+    def reset(self) -> None:
+        self.n = 0
+        self.d_m[:] = np.nan
+        self.target[:] = np.nan
+        self.actual[:] = np.nan
+        self.locked[:] = False
+
+
+def fault_reason(fb: Any) -> str:
+    """'hand fault: dof 4 over_current (31 C)' from a HandFeedback."""
+    from firmware_bridge.registers import error_names
+
+    parts = [f"dof {j} {'+'.join(error_names(int(fb.errors[j])))} ({fb.temp_c[j]:.0f} C)"
+             for j in np.flatnonzero(fb.errors)]
+    return "hand fault: " + ", ".join(parts)
+
+
+def metric_per_dof(obs: np.ndarray, tgt: np.ndarray, window: np.ndarray,
+                   min_samples: int = 3) -> tuple[float | None, float | None, list[float | None], list[float | None]]:
+    """Mean R², mean RMSE (deg) and the per-DOF lists over the DOFs with ``min_samples`` or
+    more samples in their ``window`` (a DOF stopped by contact at once has none: null)."""
+    from rt.metrics import anthropomorphism
+
+    ok = window.sum(axis=0) >= min_samples
+    r2: list[float | None] = [None] * obs.shape[1]
+    e: list[float | None] = [None] * obs.shape[1]
+    if not ok.any():
+        return None, None, r2, e
+    a = anthropomorphism(obs[:, ok], tgt[:, ok], window[:, ok])
+    for k, j in enumerate(np.flatnonzero(ok)):
+        r2[j] = round(float(a.r2_per_dof[k]), 4)
+        e[j] = round(math.degrees(float(a.rmse_per_dof[k])), 4)
+    return round(float(a.r2), 4), round(math.degrees(a.rmse), 4), r2, e
+
+
+def score_trial(tr: TrialRecord, t: Trace, trace: TrialTrace) -> None:
+    """R², RMSE (overall, per DOF, per DOF up to contact) of the read-back angles against
+    F(D) over the trial's GRASPING frames, into ``tr``; the angle plot's rows into ``trace``."""
+    from rt.metrics import anthropomorphism
+
+    n = t.n
+    rows = np.flatnonzero(np.isfinite(t.d_m[:n]) & np.all(np.isfinite(t.actual[:n]), axis=1))
+    tr.grasp_samples = int(rows.size)
+    if rows.size < 3:
+        return
+    # R² and RMSE do not change under a common shift per DOF; shifting by the first
+    # observed value makes a constant observed DOF exactly 0 (no round-off spread)
+    obs = t.actual[rows] - t.actual[rows[0]]
+    tgt = t.target[rows] - t.actual[rows[0]]
+    a = anthropomorphism(obs, tgt)  # the paper's metric: every GRASPING frame, all DOFs
+    tr.r2 = round(float(a.r2), 4)
+    tr.rmse_deg = round(math.degrees(a.rmse), 4)
+    tr.r2_per_dof = [round(float(x), 4) for x in a.r2_per_dof]
+    tr.rmse_deg_per_dof = [round(math.degrees(float(x)), 4) for x in a.rmse_per_dof]
+    # beside it: each DOF only up to where contact stopped that finger (from there the
+    # object, not F(D), sets its angle), which one early-stopped DOF cannot swamp
+    tr.r2_to_contact, tr.rmse_deg_to_contact, tr.r2_per_dof_to_contact, _ = metric_per_dof(obs, tgt, ~t.locked[rows])
+    d = t.d_m[rows]
+    span = d[0] - d.min()
+    trace.doc_pct = (d[0] - d) / span * 100.0 if span > 0 else np.zeros_like(d)
+    trace.target_deg = np.degrees(t.target[rows])
+    trace.actual_deg = np.degrees(t.actual[rows])
+
+
+class TrialFlow:
+    """The phases of the pipeline's current trial (see the module docstring)."""
+
+    def __init__(self, pipe: Pipeline) -> None:
+        self.p = pipe
+        self.record: TrialRecord | None = None
+        self.scene: Any = None  # rt.rigs.TrialScene where the rig has ground truth
+        self.phase = "idle"
+        self.phase_since_ns = 0
+        self.last_trace: TrialTrace | None = None
+        self._t_move_ns: int | None = None
+        self._t0_wrist: np.ndarray | None = None
+        self._commit_frame_t: float | None = None
+        self._commit_frame_ns: int | None = None
+        self._hold_ns: int | None = None
+        self._grasp_pending = False  # grasp_done seen, success not judged yet (world busy)
+
+    # ------------------------------------------------------------------ start and end
+    def begin(self, index: int) -> TrialRecord:
+        p = self.p
+        with p.rig.lock:
+            scene = p.rig.new_scene(index)
+            p.min_seq = p.grabber.first_seq_after_now() - 1  # frames of the old scene are refused
+        self.scene = scene
+        tr = TrialRecord(index=index)
+        if scene is not None:
+            tr.object = scene.intended
+            tr.intended = scene.intended
+            tr.spacing_m = scene.spacing_m
+            tr.layout = scene.layout
+            tr.objects = list(scene.objects)
+        tr.t_start_ns = p.clock.now_ns()
+        self.record = tr
+        p.new_scene()
+        self.phase = "wait_objects"
+        self.phase_since_ns = tr.t_start_ns
+        self._t_move_ns = None
+        self._t0_wrist = None
+        self._commit_frame_t = None
+        self._commit_frame_ns = None
+        self._hold_ns = None
+        self._grasp_pending = False
+        p.monitor.rearm(tr.t_start_ns)
+        return tr
+
+    def set_phase(self, phase: str, **detail: Any) -> None:
+        self.phase = phase
+        self.phase_since_ns = self.p.clock.now_ns()
+        self.p.events.log(self.phase_since_ns, f"trial.{phase}", self.p.loop.frames,
+                          trial=self.record.index if self.record else -1, **detail)
+
+    def end(self, ctx: Any, outcome: str) -> None:
+        tr = self.record
+        if tr is not None and tr.outcome == "running":
+            tr.outcome = outcome
+        self.phase = "done"
+        ctx.stop = True
+
+    # ------------------------------------------------------------------ what the stages tell it
+    def wrist_seen(self, wrist: np.ndarray, frame_ns: int) -> None:
+        """A tracked wrist during the reach: the grasp's duration starts when it has moved 2 cm."""
+        if self._t0_wrist is None:
+            self._t0_wrist = wrist.copy()
+        elif self._t_move_ns is None and float(np.linalg.norm(wrist - self._t0_wrist)) > 0.02:
+            self._t_move_ns = frame_ns
+
+    def control_event(self, ev: Any) -> None:
+        tr = self.record
+        if tr is None:
+            return
+        p = self.p
+        if ev.kind == "state" and ev.detail.get("new") == "GRASPING":
+            target = ev.detail.get("target")
+            tr.decided = p.ids.class_of(target)
+            self._commit_frame_t = p.frame_time_s()
+            self._commit_frame_ns = p.frame_ns
+            if self.scene is None and tr.object is None:
+                tr.object = tr.decided
+        elif ev.kind == "state" and ev.detail.get("new") == "HOLD":
+            self._hold_ns = p.clock.now_ns()
+        elif ev.kind == "grasp_done" and self.phase == "reach":
+            self._grasp_done()
+        elif ev.kind == "released" and self.phase == "release":
+            self.set_phase("released")
+
+    def _grasp_done(self) -> None:
+        tr = self.record
+        assert tr is not None
+        p = self.p
+        self._grasp_pending = False
+        tr.locked_dofs = [int(j) for j in np.flatnonzero(p.controller.locked)]
+        verdict = p.rig.judge_grasp(tr.decided, p.fb)
+        if verdict is None:  # the rig cannot judge without waiting: next frame
+            self._grasp_pending = True
+            return
+        tr.success = verdict.success
+        tr.success_reason = verdict.reason
+        tr.outcome = "grasp_done"
+        end = self._hold_ns if self._hold_ns is not None else p.clock.now_ns()
+        start = self._t_move_ns if self._t_move_ns is not None else tr.t_start_ns
+        tr.duration_s = round((end - start) * 1e-9, 4)
+        self.set_phase("grasped", success=tr.success)
+
+    # ------------------------------------------------------------------ the trial stage
+    def step(self, ctx: Any) -> None:
+        """Once per frame (the ``trial`` stage): advance the phases; end the trial."""
+        tr = self.record
+        if tr is None:
+            return
+        p = self.p
+        if self._grasp_pending and self.phase == "reach":
+            self._grasp_done()
+        tr.frames += 1
+        now = p.clock.now_ns()
+        in_phase = (now - self.phase_since_ns) * 1e-9
+        in_trial = (now - tr.t_start_ns) * 1e-9
+        ground_truth = self.scene is not None
+        if tr.outcome == "safe_stop":
+            self.end(ctx, "safe_stop")
+        elif p.cmd_state == "SAFE" and self.phase in ("reach", "grasped", "release"):
+            # the hand faulted (bus fault, or an error latched in the hand): the controller
+            # holds the open pose; the trial ends here and the session recovers the hand
+            fb = p.fb
+            cause = "hand_fault" if fb.hand_fault else "bus_fault"
+            if tr.outcome == "running":
+                tr.outcome = cause
+                tr.success = False
+                tr.success_reason = fault_reason(fb) if fb.hand_fault else "hand bus fault"
+            self.end(ctx, tr.outcome)
+        elif self.phase == "wait_objects" and in_phase > 5.0:
+            self.end(ctx, "no_objects")
+        elif self.phase == "reach" and in_trial > p.rig.trial_limit_s(p.opts.max_trial_s):
+            tr.outcome = "timeout"
+            tr.success = False if ground_truth else None
+            tr.success_reason = f"no grasp_done within {p.rig.trial_limit_s(p.opts.max_trial_s):.1f} s (state {p.cmd_state})"
+            p.controller.request_release()
+            self.set_phase("release")
+        elif self.phase == "grasped":
+            # the simulated user lets go at once; a real one holds the object a while
+            if ground_truth or in_phase >= p.opts.real_release_after_s:
+                p.controller.request_release()
+                self.set_phase("release")
+        elif self.phase == "release" and in_phase > p.opts.release_timeout_s:
+            self.end(ctx, tr.outcome if tr.outcome != "running" else "released")
+        elif self.phase == "released":
+            self.end(ctx, tr.outcome if tr.outcome != "running" else "released")
+
+    # ------------------------------------------------------------------ metrics
+    def finish(self) -> TrialRecord:
+        tr = self.record
+        assert tr is not None
+        p = self.p
+        tr.t_end_ns = p.clock.now_ns()
+        if tr.outcome == "running":
+            tr.outcome = "stopped"
+        if tr.success is None and self.scene is not None:
+            tr.success = False
+            tr.success_reason = tr.success_reason or tr.outcome
+        t = p.trace
+        n = t.n
+        trace = TrialTrace(label=f"trial {tr.index}", intended=tr.intended, committed=tr.decided)
+        score_trial(tr, t, trace)
+        if self._commit_frame_t is not None and n:
+            tr.decision_time_s = round(self._commit_frame_t - t.t_s[0], 4)
+            # DoC at the decision (paper eq. 16), from the rig's ground truth where it has one
+            tr.decision_doc = p.rig.decision_doc(self._commit_frame_ns)
+        t0 = t.t_s[0] if n else 0.0
+        trace.intent_t_s = t.t_s[:n] - t0
+        trace.intent_running = [p.ids.class_of(x) for x in t.running[:n]]
+        if self._commit_frame_t is not None:
+            trace.committed_t_s = self._commit_frame_t - t0
+        self.last_trace = trace
+        return tr
