@@ -4,7 +4,6 @@ bridge, perception, MTR-GIE, library, grasp controller, loop, monitor, hand mail
 from __future__ import annotations
 
 import json
-import math
 
 import pytest
 
@@ -66,14 +65,26 @@ def test_intent_and_grasps(sil_report):
     assert done, "no trial reached grasp_done"
     for t in done:
         assert 0.5 < t["duration_s"] < 10.0
-        assert t["r2"] is not None and math.isfinite(t["rmse_deg"]) and t["rmse_deg"] >= 0
         assert t["grasp_samples"] >= 3
+        # the paper's anthropomorphism of the read-back angles against F(D): a standard R²
+        # (at most 1, per DOF too), an RMSE in degrees of the order of the hand's lag
+        assert t["r2"] <= 1.0 and all(x <= 1.0 for x in t["r2_per_dof"]) and len(t["r2_per_dof"]) == 6
+        assert 0.0 <= t["rmse_deg"] < 20.0 and len(t["rmse_deg_per_dof"]) == 6
+        # the trial's figures are the means over the six DOFs (rt.metrics.anthropomorphism)
+        assert t["rmse_deg"] == pytest.approx(sum(t["rmse_deg_per_dof"]) / 6, abs=2e-3)
+        assert t["r2"] == pytest.approx(sum(t["r2_per_dof"]) / 6, abs=2e-3)
+    # the fingers follow F(D): the median grasp explains part of the angles' variance (a target
+    # that is not the F(D) the hand was driven along gives R² far below 0)
+    r2s = sorted(t["r2"] for t in done)
+    assert r2s[len(r2s) // 2] > 0.1, r2s
     assert any(t["success"] for t in trials), [t["success_reason"] for t in trials]
     # the hand was really driven over the bus: commands written and angles read back
     hb = r["hand_bus"]
     assert hb["commands_written"] > 50 and hb["readbacks"] > 50 and hb["errors"] == 0
-    # lockstep on a simulated clock: nothing misses its deadline
-    assert r["latency"]["deadline_misses"] == 0
+    # a simulated clock reports the host's compute time, never a latency it cannot measure
+    lat = r["latency"]
+    assert lat["simulated_clock"] is True and lat["frame_to_command_ms"] is None
+    assert lat["host_frame_ms"]["n"] == lat["frames"] and 0 < lat["host_frame_ms"]["p50_ms"] < lat["host_frame_ms"]["max_ms"]
 
 
 def test_same_seed_same_result():

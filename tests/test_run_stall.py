@@ -38,8 +38,10 @@ def test_isolated_stalls_counted_and_degraded_in_order(stage):
     kinds = [e.kind for e in s.events.events() if e.kind.startswith("degrade.")]
     assert kinds.count("degrade.skip_optional") == injected
     assert "degrade.hold" not in kinds and "degrade.safe_stop" not in kinds
-    # every skip step is followed by its recovery before the next skip
-    assert kinds == ["degrade.skip_optional", "degrade.recover"] * injected or kinds[-1] == "degrade.skip_optional"
+    # every skip step is followed by its recovery before the next skip (the last one may be
+    # cut off by the end of the trial before its recover frames)
+    alternating = ["degrade.skip_optional", "degrade.recover"] * injected
+    assert kinds in (alternating, alternating[:-1]), kinds
     # the stalled frames' commands were refused (computed from frames older than the budget):
     # by the controller's own stale-frame rule or by the monitor's gate
     refused = r["degrade"]["stale_refused"] + s.events.count("control.stale_frame")

@@ -18,8 +18,9 @@ REPORT_KEYS_HELP = (
     "trial_time_s}], trials_not_held, logs{trials, events, write_errors, events_not_written}, summary{trials, successes, "
     "success_rate, intent_accuracy, r2_mean, r2_median, r2_to_contact_median, rmse_deg_mean, duration_s_mean, "
     "duration_s_std}, latency{clock, rate_hz, budget_ms, "
-    "frames, deadline_misses, skipped_slots, late_starts, p50_ms, p95_ms, p99_ms, max_ms, per_stage{stage: {n, "
-    "p50_ms, p95_ms, p99_ms, max_ms, mean_ms}}, frame_to_command_ms{...}, misses_by_stage}, hand_bus{frames, "
+    "simulated_clock, frames, deadline_misses, skipped_slots, late_starts, p50_ms, p95_ms, p99_ms, max_ms, "
+    "per_stage{stage: {n, p50_ms, p95_ms, p99_ms, max_ms, mean_ms}}, host_frame_ms{...}, frame_to_command_ms{...} "
+    "(null with --fast: a simulated clock has no latency), misses_by_stage}, hand_bus{frames, "
     "retries, errors, timeouts, ..., hand_faults, clear_errors, max_temp_c}, detector{...}, degrade{...}, jitter{...}, "
     "rig{kind, camera, detector, hand, simulated_camera, simulated_detector, emulated_hand, ground_truth}, selftest{ok, checks}, startup{process_to_first_command_s, ...}, stopped_reason, wall_s, events{counts, log}, "
     "plots[]. With --report DIR the session also writes DIR/trials.jsonl and DIR/events.jsonl as it runs. "
@@ -46,8 +47,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--fast", action="store_true", help="SIL faster than real time on a simulated clock "
                    "(deterministic for a seed)")
     p.add_argument("--report", type=Path, default=None, metavar="DIR", help="write report.json and PNG plots to DIR")
-    p.add_argument("--layout", choices=("multi", "single"), default="multi",
-                   help="SIL table: three objects (default) or one")
+    p.add_argument("--layout", choices=("multi", "single"), default=None,
+                   help="SIL table: three objects or one (default: config sim.layout, multi)")
     p.add_argument("--inject-stall-ms", type=float, default=None, metavar="MS",
                    help="testing: stall a stage MS milliseconds ...")
     p.add_argument("--every", type=int, default=1, metavar="N", help="... every N-th frame (with --inject-stall-ms)")
@@ -107,11 +108,16 @@ def run(args: argparse.Namespace) -> int:
         files = write_report(session, report, args.report, plots=not args.no_plots)
     s = report["summary"]
     lat = report["latency"]
-    summary = (
-        f"{s['trials']} trial(s): {s['successes']} success(es); intent accuracy "
-        f"{_pct(s['intent_accuracy'])}; frames {lat['frames']}, deadline misses {lat['deadline_misses']}, "
-        f"frame-to-command p50 {lat['frame_to_command_ms']['p50_ms']} ms p99 {lat['frame_to_command_ms']['p99_ms']} ms"
-    )
+    host = lat["host_frame_ms"]
+    head = (f"{s['trials']} trial(s): {s['successes']} success(es); intent accuracy "
+            f"{_pct(s['intent_accuracy'])}; frames {lat['frames']}, ")
+    if lat["simulated_clock"]:
+        summary = head + (f"clock SIMULATED (--fast): host compute per frame p50 {_ms(host['p50_ms'])} ms "
+                          f"p99 {_ms(host['p99_ms'])} ms (no latency on a simulated clock)")
+    else:
+        f2c = lat["frame_to_command_ms"]
+        summary = head + (f"deadline misses {lat['deadline_misses']}, frame-to-command p50 {_ms(f2c['p50_ms'])} ms "
+                          f"p99 {_ms(f2c['p99_ms'])} ms (measured, real clock)")
     if args.json:
         from rt.runtime.jsonout import json_safe
 
@@ -130,3 +136,7 @@ def run(args: argparse.Namespace) -> int:
 
 def _pct(x: float | None) -> str:
     return "-" if x is None else f"{100 * x:.1f}%"
+
+
+def _ms(x: float | None) -> str:
+    return "-" if x is None else f"{x:.2f}"

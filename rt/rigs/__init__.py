@@ -12,7 +12,7 @@ from rt.rigs.base import FoundObject, GraspVerdict, Rig, RigInfo, TrialScene
 __all__ = ["FoundObject", "GraspVerdict", "Rig", "RigInfo", "TrialScene", "rig_for"]
 
 
-def rig_for(cfg: Any, *, sim: bool, fast: bool, rate_hz: int, seed: int, layout: str = "multi",
+def rig_for(cfg: Any, *, sim: bool, fast: bool, rate_hz: int, seed: int, layout: str | None = None,
             recording: str | None = None) -> Rig:
     """``SilRig`` when ``sim`` (``fast``: lockstep on a simulated clock), else ``HardwareRig``
     on the configured camera and hand, or on ``recording``."""

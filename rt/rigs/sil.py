@@ -77,9 +77,10 @@ def near_an_object(world: Any, t: float, radius_m: float = 0.30) -> bool:
 
 
 class SilRig(Rig):
-    """See the module docstring. ``fast``: lockstep on a ``SimClock`` (deterministic for a seed)."""
+    """See the module docstring. ``fast``: lockstep on a ``SimClock`` (deterministic for a
+    seed); ``layout``: None = config ``sim.layout``."""
 
-    def __init__(self, cfg: Any, *, fast: bool, rate_hz: int, seed: int, layout: str = "multi") -> None:
+    def __init__(self, cfg: Any, *, fast: bool, rate_hz: int, seed: int, layout: str | None = None) -> None:
         from calib.angle_map import AngleMap
         from rt.perception.objects import ObjectEstimator
         from rt.sim.camera import SimCamera
@@ -92,12 +93,13 @@ class SilRig(Rig):
         self.lead_ns = 5_000_000 if fast else 2_000_000
         self.render_width = int(cfg.camera.width)
         self.default_trials: int | None = int(cfg.sim.trials)
-        self.world = SimWorld(seed=self.seed, layout=layout, camera_width=int(cfg.camera.width))
+        # the world and the detector stage from [sim] and [camera] (``layout``: --layout over sim.layout)
+        self.world = SimWorld.from_config(cfg, seed=self.seed, layout=layout)
         self.ahead_ns = 0 if fast else int(float(cfg.loop.sim_render_ahead_ms) * 1e6)
         self.cam_clock = AheadClock(self.clock)
         self.camera = SimCamera(self.world, self.cam_clock, fps=rate_hz)
         self.angle_map = AngleMap.load(cfg.hand.calibration or None)
-        self.sim_detector = SimDetector(self.world, seed=self.seed)
+        self.sim_detector = SimDetector.from_config(self.world, cfg)
         self.estimator = ObjectEstimator()
         self.lock = threading.RLock()
         self.link: Any = None

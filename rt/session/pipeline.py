@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from rt.config import Config
-from rt.errors import ProsthandError
+from rt.errors import ConfigError, ProsthandError
 from rt.intent.base import SceneObject
 from rt.rigs.base import Rig
 from rt.runtime.deadline import DeadlineMonitor, Level
@@ -58,7 +58,7 @@ class Pipeline:
         from rt.control.grasp import GraspController
         from rt.geometry.marker import MarkerTracker
         from rt.gesture.library import GestureLibrary
-        from rt.intent.mtr_gie import MtrGie
+        from rt.intent import make_estimator
 
         self.cfg = cfg
         self.opts = opts
@@ -90,7 +90,10 @@ class Pipeline:
                               poll_s=2.0 / rate_hz,  # commands pace the bus; poll only when they stop
                               thread_init=fifo)
         self.tracker = MarkerTracker(intr.width, intr.height)
-        self.intent = MtrGie.from_config(cfg.intent)
+        try:
+            self.intent = make_estimator(str(cfg.intent.method), cfg.intent)
+        except ValueError as exc:
+            raise ConfigError(f"{cfg.source}: intent.method = {cfg.intent.method!r}: {exc}") from None
         self.library = GestureLibrary.load(cfg.library.path or None)
         self.controller = GraspController(cfg.control, self.library, self.angle_map, hand_side=cfg.intent.hand_side,
                                           events=events)

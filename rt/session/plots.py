@@ -3,7 +3,8 @@
 - ``angles.png``: actual (read back over the bus) vs target F(D) angles over DoC (%), one
   panel per DOF, one line pair per trial;
 - ``latency.png``: histogram of frame times (deadline -> end of the last stage) and of
-  frame-to-command latency (capture -> command written), budget marked;
+  frame-to-command latency (capture -> command written), budget marked; on a simulated
+  clock (``--fast``) one histogram, the host's compute time per frame;
 - ``intent.png``: intent timeline per trial: the running estimate over time, the commit.
 """
 
@@ -68,11 +69,18 @@ def plot_angles(traces: list[TrialTrace], path: str | Path) -> Path:
     return p
 
 
-def plot_latency(frame_ms: np.ndarray, f2c_ms: np.ndarray, budget_ms: float, path: str | Path, title: str = "") -> Path:
+def plot_latency(frame_ms: np.ndarray, f2c_ms: np.ndarray | None, budget_ms: float, path: str | Path,
+                 title: str = "") -> Path:
+    """Histograms of frame time and frame-to-command latency; ``f2c_ms`` None (a simulated
+    clock has none): one panel, ``frame_ms`` labelled as the host's compute time per frame."""
     plt = _plt()
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4))
-    for ax, data, name in ((axes[0], frame_ms, "frame time (deadline -> last stage done)"),
-                           (axes[1], f2c_ms, "frame-to-command (capture -> written to bus)")):
+    panels = [(frame_ms, "frame time (deadline -> last stage done)")]
+    if f2c_ms is None:
+        panels = [(frame_ms, "host compute time per frame (perf_counter)")]
+    else:
+        panels.append((f2c_ms, "frame-to-command (capture -> written to bus)"))
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4), squeeze=False)
+    for ax, (data, name) in zip(axes[0], panels, strict=True):
         data = np.asarray(data, dtype=np.float64)
         if data.size:
             hi = max(float(np.percentile(data, 99.9)) * 1.2, budget_ms * 1.1)

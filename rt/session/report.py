@@ -80,8 +80,10 @@ def build_report(session: Session, pipe: Pipeline | None, jitter: dict, selftest
     bridge = io.get("bridge", {})
     tlog = session.trial_log
     latency = {
-        "clock": "simulated (SimClock, --fast): per-stage figures are host compute time (perf_counter)"
-        if wall_timing else "monotonic (real time)",
+        "clock": "simulated (SimClock, --fast): frame and per-stage figures are host compute time (perf_counter); "
+        "no frame-to-command latency (the simulated clock only moves by the tick lead); deadline misses count "
+        "only injected stalls" if wall_timing else "monotonic (real time)",
+        "simulated_clock": wall_timing,
         "rate_hz": session.rate,
         "budget_ms": round(mon.budget_ns * 1e-6, 4),
         "frames": loop.frames,
@@ -93,7 +95,9 @@ def build_report(session: Session, pipe: Pipeline | None, jitter: dict, selftest
         "p99_ms": frame_pct["p99_ms"],
         "max_ms": frame_pct["max_ms"],
         "per_stage": per_stage,
-        "frame_to_command_ms": percentiles(f2c),
+        "host_frame_ms": percentiles(host_frame_ms(pipe)),
+        # a simulated clock's frame-to-command time is its tick lead, a constant: not reported
+        "frame_to_command_ms": None if wall_timing else percentiles(f2c),
         "misses_by_stage": mon.summary()["misses_by_stage"],
         "frames_without_new_camera_frame": pipe.no_frame,
     }
@@ -181,9 +185,13 @@ def write_report(session: Session, report: dict[str, Any], directory: Path, plot
     files = []
     if plots:
         budget = report["latency"]["budget_ms"]
-        frame_ms = host_frame_ms(session.pipe) if session.fast else session.frame_ms
-        files.append(plot_latency(frame_ms, session.f2c_ms, budget, directory / "latency.png",
-                                  title=f"{report['mode']} session, {report['rate_hz']} Hz, {report['host']['cpu_model']}"))
+        if session.fast:  # simulated clock: the host's compute time per frame, no frame-to-command figure
+            files.append(plot_latency(host_frame_ms(session.pipe), None, budget, directory / "latency.png",
+                                      title=f"{report['mode']} session --fast (SIMULATED clock): host compute time "
+                                      f"per frame, {report['host']['cpu_model']}"))
+        else:
+            files.append(plot_latency(session.frame_ms, session.f2c_ms, budget, directory / "latency.png",
+                                      title=f"{report['mode']} session, {report['rate_hz']} Hz, {report['host']['cpu_model']}"))
         files.append(plot_angles(session.traces, directory / "angles.png"))
         files.append(plot_intent(session.traces, directory / "intent.png"))
     report["plots"] = [p.name for p in files]

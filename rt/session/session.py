@@ -56,7 +56,7 @@ class RunOptions:
     exit_after_first_command: bool = False  # start-up measurement
     exit_after_first_detection: bool = False  # start-up measurement, detector included
     recording: str | None = None  # profile --recording
-    layout: str = "multi"
+    layout: str | None = None  # None: config sim.layout
     max_trial_s: float = 12.0
     release_timeout_s: float = 2.0
     real_release_after_s: float = 2.0

@@ -147,13 +147,15 @@ class SimWorld:
         self.last_render: tuple[float, int] = (0.0, 0)
 
     @classmethod
-    def from_config(cls, cfg, seed: int | None = None) -> SimWorld:  # noqa: ANN001 - rt.config.Config
-        """A world from the [sim] and [camera] sections (``seed`` overrides sim.seed)."""
+    def from_config(cls, cfg, seed: int | None = None, layout: str | None = None) -> SimWorld:  # noqa: ANN001 - rt.config.Config
+        """A world from the [sim] and [camera] sections (``seed`` overrides sim.seed,
+        ``layout`` sim.layout). Every SIL rig builds its world here (``run --sim``,
+        ``profile --sim``, ``record --source sim``)."""
         sim = cfg.sim
         width = int(cfg.camera.width)
         sensor = dataclasses.replace(SensorModel.for_width(width), depth_k_per_m=float(sim.depth_noise_k),
                                      frame_drop_p=float(sim.frame_drop_p))
-        return cls(seed=int(sim.seed if seed is None else seed), layout=sim.layout,
+        return cls(seed=int(sim.seed if seed is None else seed), layout=sim.layout if layout is None else layout,
                    spacing_m=float(sim.spacing_m) or None, camera_width=width, head_turn_gain=float(sim.head_turn_gain),
                    sensor=sensor, hold_s=float(sim.hold_s), min_hold_force_n=float(sim.min_hold_force_n))
 

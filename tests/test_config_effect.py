@@ -1,0 +1,174 @@
+"""Every config key takes effect where its documentation says (docs/tuning.md, rt/config.py):
+each table row changes one key away from its default and observes the component that
+should use it, as the session builds it (the SIL rig and the pipeline on it)."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from typing import Any
+
+import numpy as np
+import pytest
+
+from rt.cli import main
+from rt.config import SCHEMA, load_config
+from rt.rigs import rig_for
+from rt.session import RunOptions, Session
+from rt.session.pipeline import Pipeline
+
+
+def _rig(overrides: dict[str, dict[str, Any]], fast: bool = True):
+    cfg = load_config(None, overrides=overrides)
+    return cfg, rig_for(cfg, sim=True, fast=fast, rate_hz=int(cfg.loop.rate_hz), seed=int(cfg.sim.seed))
+
+
+@contextmanager
+def _pipeline(overrides: dict[str, dict[str, Any]]) -> Iterator[Pipeline]:
+    """The pipeline a ``--sim --fast`` session builds with ``overrides`` (its rig opened)."""
+    from rt.runtime.events import EventLog as Log
+
+    cfg, rig = _rig(overrides)
+    rig.open()
+    try:
+        yield Pipeline(cfg=cfg, opts=RunOptions(sim=True, fast=True), rig=rig, events=Log(), rate_hz=int(cfg.loop.rate_hz))
+    finally:
+        rig.close()
+
+
+# ---------------------------------------------------------------------------- [sim]
+def _dropped_fraction(rig) -> float:
+    return float(np.mean([rig.world.frame_dropped(k) for k in range(4000)]))
+
+
+def _detections(rig) -> int:
+    """Detections of the SIL detector stage on 10 rendered frames of trial 0."""
+    rig.camera.open()
+    rig.world.new_trial(0, 0.0)
+    n = 0
+    for _ in range(10):
+        rig.clock.advance_ns(rig.camera.period_ns)
+        n += len(rig.sim_detector.detect_frame(rig.camera.read(1.0)))
+    return n
+
+
+def _box_error_px(rig) -> float:
+    """RMS error of the detected boxes' left edges against the true projected boxes, 10 frames."""
+    rig.camera.open()
+    rig.world.new_trial(0, 0.0)
+    err = []
+    for _ in range(10):
+        rig.clock.advance_ns(rig.camera.period_ns)
+        frame = rig.camera.read(1.0)
+        true = {cls: box for _, cls, box, _ in rig.sim_detector.true_boxes(frame.timestamp_s)}
+        err += [d.box[0] - true[d.class_name][0] for d in rig.sim_detector.detect_frame(frame) if d.class_name in true]
+    return float(np.sqrt(np.mean(np.square(err))))
+
+
+def _grasp_ok_at(rig, force_n: float) -> bool:
+    """The world's success rule for a grasp pushing ``force_n`` on every DOF, fingers closed."""
+    spec = rig.world.new_trial(0, 0.0)
+    t = spec.onset_s + spec.reach_duration_s + 0.1
+    ok, _ = rig.world.grasp_success(np.full(6, force_n), np.radians([80.0] * 5 + [60.0]), t=t)
+    return bool(ok)
+
+
+SIM_ROWS: list[tuple[str, Any, Callable[[Any], Any], Callable[[Any, Any], bool]]] = [
+    ("trials", 7, lambda rig: rig.default_trials, lambda new, old: new == 7),
+    ("seed", 11, lambda rig: rig.world.new_trial(0, 0.0).intended_class + str(rig.world.seed),
+     lambda new, old: new != old and new.endswith("11")),
+    ("layout", "single", lambda rig: len(rig.world.new_trial(0, 0.0).objects), lambda new, old: new == 1 and old == 3),
+    ("spacing_m", 0.30, lambda rig: {rig.world.new_trial(i, 0.0).spacing_m for i in range(6)},
+     lambda new, old: new == {0.30} and len(old) > 1),
+    ("head_turn_gain", 0.0, lambda rig: rig.world.head_turn_gain, lambda new, old: new == 0.0 and old > 0),
+    ("depth_noise_k", 0.02, lambda rig: rig.world.sensor.depth_k_per_m, lambda new, old: new == 0.02 != old),
+    ("frame_drop_p", 0.4, _dropped_fraction, lambda new, old: 0.35 < new < 0.45 and old < 0.05),
+    ("detector_miss_p", 1.0, _detections, lambda new, old: new == 0 and old > 0),
+    ("detector_edge_sigma_px", 20.0, _box_error_px, lambda new, old: new > 4 * old),
+    ("hold_s", 4.0, lambda rig: rig.world.new_trial(0, 0.0).end_s, lambda new, old: math.isclose(new - old, 2.5, abs_tol=1e-6)),
+    ("min_hold_force_n", 8.0, lambda rig: _grasp_ok_at(rig, 5.0), lambda new, old: old and not new),
+]
+
+
+def test_the_sim_table_covers_every_sim_key():
+    assert {row[0] for row in SIM_ROWS} == set(SCHEMA["sim"])
+
+
+@pytest.mark.parametrize(("key", "value", "observe", "changed"), SIM_ROWS, ids=[r[0] for r in SIM_ROWS])
+def test_each_sim_key_changes_the_sil_rig(key, value, observe, changed):
+    _, default_rig = _rig({})
+    _, rig = _rig({"sim": {key: value}})
+    old, new = observe(default_rig), observe(rig)
+    assert changed(new, old), (key, value, old, new)
+
+
+def test_a_sim_config_changes_the_session_that_run_builds(tmp_path):
+    """``prosthand run --sim`` builds its world and detector stage from [sim]: one object on
+    the table, and a detector stage that misses everything, give a trial without objects."""
+    cfg = tmp_path / "sim.toml"
+    cfg.write_text('[sim]\nlayout = "single"\ndetector_miss_p = 1.0\nseed = 2\n')
+    out = tmp_path / "rep"
+    code = main(["run", "--sim", "--fast", "--trials", "1", "--config", str(cfg), "--report", str(out),
+                 "--no-plots", "--no-progress"])
+    assert code == 0
+    r = json.loads((out / "report.json").read_text())
+    t = r["trials"][0]
+    assert r["seed"] == 2
+    assert t["layout"] == "single" and len(t["objects"]) == 1
+    assert t["outcome"] == "no_objects" and r["detector"]["runs"] > 0
+
+
+# ---------------------------------------------------------------------------- the pipeline
+PIPELINE_ROWS: list[tuple[str, str, Any, Callable[[Pipeline], Any]]] = [
+    ("intent", "method", "head-vmc", lambda p: type(p.intent).__name__ == "HeadVmc"),
+    ("intent", "method", "hand-vmc", lambda p: type(p.intent).__name__ == "HandVmc"),
+    ("intent", "hand_side", "left", lambda p: p.controller.hand_side == "left"),
+    ("intent", "commit_frames", 17, lambda p: p.intent.commit.k == 17),
+    ("intent", "min_travel_m", 0.33, lambda p: p.intent.commit.min_travel_m == 0.33),
+    ("loop", "margin_ms", 7.0, lambda p: p.monitor.budget_ns == p.loop.period_ns - 7_000_000),
+    ("loop", "max_consecutive_misses", 9, lambda p: p.monitor.max_consecutive_misses == 9),
+    ("loop", "recover_frames", 11, lambda p: p.monitor.recover_frames == 11),
+    ("loop", "rate_hz", 60, lambda p: p.loop.period_ns == round(1e9 / 60)),
+    ("models", "detector_rate_hz", 12.5, lambda p: p.detector.period_ns == round(1e9 / 12.5)),
+    ("camera", "width", 848, lambda p: p.camera.intrinsics.width == 848 and p.ring.color.shape[2] == 848),
+    ("camera", "timeout_s", 2.5, lambda p: p.grabber.timeout_s == 2.5),
+    ("control", "force_threshold_n", 3.0, lambda p: p.controller.force_threshold_n == 3.0),
+    ("control", "hold_s", 1.25, lambda p: p.controller.hold_s == 1.25),
+    ("control", "semi_fist", [10.0] * 6, lambda p: np.allclose(np.degrees(p.controller.semi_fist), 10.0)),
+    ("hand", "id", 7, lambda p: p.rig.link.model.hand_id == 7),
+    ("hand", "protocol", "modbus", lambda p: p.rig.link.server.protocol == "modbus"),
+]
+
+
+@pytest.mark.parametrize(("section", "key", "value", "check"), PIPELINE_ROWS,
+                         ids=[f"{r[0]}.{r[1]}={r[2]}" for r in PIPELINE_ROWS])
+def test_each_key_reaches_the_component_that_uses_it(section, key, value, check):
+    with _pipeline({section: {key: value}}) as pipe:
+        assert check(pipe), (section, key, value)
+
+
+def test_static_mc_is_no_intent_method_of_a_vision_session():
+    with pytest.raises(Exception, match="intent.method = 'static-mc'"), _pipeline({"intent": {"method": "static-mc"}}):
+        pass
+
+
+def test_render_ahead_reaches_the_real_time_sil_camera():
+    _, rig = _rig({"loop": {"sim_render_ahead_ms": 12.0}}, fast=False)
+    assert rig.ahead_ns == 12_000_000
+
+
+def test_hand_speed_and_force_limit_are_written_to_the_hand():
+    cfg, rig = _rig({"hand": {"speed": 400, "force_limit": 250}})
+    kept: dict[str, Any] = {}
+    rig_open = rig.open
+
+    def open_and_keep() -> None:
+        rig_open()
+        kept["model"] = rig.link.model  # the emulated hand, whose registers the bus writes
+
+    rig.open = open_and_keep
+    opts = RunOptions(sim=True, fast=True, trials=1, progress=False, exit_after_first_command=True)
+    Session(cfg, opts, rig=rig).run()
+    assert kept["model"].speed_set.tolist() == [400] * 6 and kept["model"].force_set.tolist() == [250] * 6
