@@ -34,15 +34,22 @@ import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from rt.camera.base import Frame
 from rt.runtime.workers import ArrivalSchedule
 
-FoundObject = tuple[str, np.ndarray, np.ndarray]
-"""One object of a detector run: (class name, centre xyz [3] m, size [3] m), camera frame."""
+
+class FoundObject(NamedTuple):
+    """One object of a detector run (camera frame, SI units; the box in image pixels)."""
+
+    class_name: str
+    xyz: np.ndarray  # centre [3] (m)
+    size: np.ndarray  # extents [3] (m)
+    box: tuple[float, float, float, float]  # x1, y1, x2, y2 (px) of the detection
+    score: float  # the detector's score (SIL: the simulated stage's)
 
 
 @dataclass(frozen=True)

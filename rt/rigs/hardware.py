@@ -113,7 +113,8 @@ class HardwareRig(Rig):
         for det in self.detector.detect(frame.color):
             est = self.estimator.estimate(frame.depth, frame.intrinsics, det.box)
             if est is not None:
-                out.append((det.class_name, est.position.copy(), est.size.copy()))
+                out.append(FoundObject(det.class_name, est.position.copy(), est.size.copy(), tuple(det.box),
+                                       float(det.score)))
         return out
 
     def capture_time_ns(self, frame: Frame, arrival_ns: int) -> int:

@@ -153,7 +153,7 @@ class SilRig(Rig):
             est = self.estimator.estimate(frame.depth, frame.intrinsics, det.box)
             if est is None:
                 continue
-            out.append((det.class_name, est.position.copy(), est.size.copy()))
+            out.append(FoundObject(det.class_name, est.position.copy(), est.size.copy(), tuple(det.box), float(det.score)))
         return out
 
     def world_time_s(self) -> float:

@@ -68,6 +68,9 @@ class EventLog:
         self._max_pending = int(max_pending)
         self._pending: list[Event] = []
         self._sink_fh: IO[str] | None = None
+        # called with every event after it is logged, from the logging thread (a pipeline
+        # listener's ``on_event``): must return at once and be thread-safe
+        self.tap: Any = None
         if sink is not None:
             self._sink_fh = open_log_file(sink, f"event log {sink}")
 
@@ -86,6 +89,8 @@ class EventLog:
                     self._pending.append(event)
                 else:
                     self.sink_dropped += 1
+        if self.tap is not None:
+            self.tap(event)
         if self._echo is not None:
             extra = " ".join(f"{k}={v}" for k, v in detail.items())
             print(f"event {kind} frame={frame} {extra}".rstrip(), file=self._echo)

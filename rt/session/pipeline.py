@@ -16,6 +16,8 @@ command     post the command to the hand thread's mailbox (never a stale one; th
 hand        lockstep only: one hand bus cycle
 trial       the trial's phases (``rt.session.trial.TrialFlow``): where a trial ends
 telemetry   optional: one row of the trial's trace (dropped first when late)
+notify      optional, only with listeners (``rt.session.listeners``: recorders,
+            viewers, shadow estimators): the frame's snapshot to each of them
 ==========  ==================================================================
 
 Threads beside the loop (``rt.runtime``): ``camera`` (``CameraGrabber``, the only blocking
@@ -44,17 +46,19 @@ from rt.runtime.jitter import IdleCollector, apply_sched_fifo
 from rt.runtime.loop import FixedRateLoop, Stage, StallInjector
 from rt.runtime.service import Notifier
 from rt.runtime.workers import CameraGrabber, DetectorWorker
+from rt.session.listeners import FrameSnapshot, Listeners, PipelineListener
 from rt.session.trial import STATE_CODES, ObjectIds, Trace, TrialFlow, TrialRecord
 
 STAGES_RT = ("acquire", "objects", "marker", "intent", "control", "command", "trial", "telemetry")
 STAGES_LOCKSTEP = ("acquire", "objects", "marker", "intent", "control", "command", "hand", "trial", "telemetry")
-OPTIONAL_STAGES = ("telemetry",)
+OPTIONAL_STAGES = ("telemetry", "notify")
 
 
 class Pipeline:
     """The components of a session on ``rig`` and the per-frame stages (module docstring)."""
 
-    def __init__(self, *, cfg: Config, opts: Any, rig: Rig, events: EventLog, rate_hz: int) -> None:
+    def __init__(self, *, cfg: Config, opts: Any, rig: Rig, events: EventLog, rate_hz: int,
+                 listeners: list[PipelineListener] | None = None) -> None:
         from rt.control.grasp import GraspController
         from rt.geometry.marker import MarkerTracker
         from rt.gesture.library import GestureLibrary
@@ -78,7 +82,12 @@ class Pipeline:
         self.detector = DetectorWorker(rig.detect, self.ring, clock, float(cfg.models.detector_rate_hz), events,
                                        lockstep=self.lockstep)
         period = int(round(1e9 / rate_hz))
+        self.listeners = Listeners(listeners, events)
+        self.snap = FrameSnapshot()
         names = STAGES_LOCKSTEP if self.lockstep else STAGES_RT
+        if self.listeners:
+            names = (*names, "notify")
+            events.tap = self.listeners.on_event
         self.monitor = DeadlineMonitor(period, int(cfg.loop.margin_ms * 1e6), names,
                                        max_consecutive_misses=int(cfg.loop.max_consecutive_misses),
                                        recover_frames=int(cfg.loop.recover_frames), events=events)
@@ -283,6 +292,9 @@ class Pipeline:
             return
         self.det_seen = res.seq
         self.detector_frames_seen += 1
+        listeners = self.listeners
+        if listeners:
+            listeners.on_detections(self, res)
         n_known = len(self.ids.known)
         if not self.ids.assign(res.value):
             return
@@ -293,17 +305,22 @@ class Pipeline:
             self.controller.reset(known)
             self._intent_objects = len(known)
             self.trials.set_phase("reach", objects=[o.id for o in known])
+            if listeners:
+                listeners.on_objects(self, known, True)
             return
         self.controller.update_objects(known, self.now_s())
         if len(known) == n_known:
             self._set_objects_confirmed(True)
         est = self.est
-        if len(known) > n_known and (est is None or (est.committed is None and est.travel_m < 0.05)):
+        restart = len(known) > n_known and (est is None or (est.committed is None and est.travel_m < 0.05))
+        if restart:
             # an object missed by the first detection, seen before the reach got going:
             # restart the estimate with the full table
             self.intent.reset(known)
             self.est = None
             self.events.log(self.clock.now_ns(), "trial.objects_added", self.loop.frames, objects=[o.id for o in known])
+        if listeners:
+            listeners.on_objects(self, known, restart)
 
     def _set_objects_confirmed(self, ok: bool) -> None:
         if hasattr(self.intent, "objects_confirmed"):  # MTR-GIE's single-object commit
@@ -412,3 +429,28 @@ class Pipeline:
             tr.target[i] = c.limits.clip_into(c.function.evaluate(c.d_m), np.empty(6))
             c.locked_into(tr.locked[i])
         tr.n += 1
+
+    def _st_notify(self, ctx: Any) -> None:
+        """The frame's snapshot to the listeners (they return at once: a recorder queues)."""
+        snap = self.snap
+        snap.frame = ctx.n
+        snap.t_ns = self.clock.now_ns()
+        snap.have_frame = self.have_frame
+        snap.frame_seq = self.last_seq
+        snap.frame_time_ns = self.frame_ns
+        snap.wrist[:] = self.wrist
+        snap.wrist_ok = self.wrist_ok and self.have_frame
+        snap.estimate = self.est
+        snap.state = self.cmd_state
+        if self.cmd_angles is None:
+            snap.command[:] = np.nan
+        else:
+            snap.command[:] = self.cmd_angles
+        snap.angles[:] = self.fb.angles_rad
+        snap.forces[:] = self.fb.forces_n
+        c = self.controller
+        snap.d_m = float(c.d_m) if getattr(c, "d_m", None) is not None else float("nan")
+        snap.target_id = getattr(c, "target_id", None)
+        snap.target_class = self.ids.class_of(snap.target_id)
+        snap.phase = self.trials.phase
+        self.listeners.on_frame(self, snap)

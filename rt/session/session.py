@@ -1,6 +1,6 @@
 """A session: trials on a rig, from start-up to the report.
 
-``Session(cfg, opts, rig=None).run()``: fork the cold-start warm-up children (before any
+``Session(cfg, opts, rig=None, listeners=None).run()``: fork the cold-start warm-up children (before any
 thread), open the rig (``rt.rigs``: the SIL world or real hardware), build the pipeline
 (``rt.session.pipeline``), set the hand's speeds and force limits, run the start-up
 self-test, then trial after trial (``rt.session.trial.TrialFlow``) with the hand opened
@@ -27,6 +27,7 @@ from rt.runtime.hand_io import HandCommand, HandFeedback
 from rt.runtime.host import boottime_s, process_start_boottime_s
 from rt.runtime.jitter import apply_gc_freeze, apply_jitter_settings, release_gc_freeze
 from rt.runtime.trial_log import TRIALS_FILE, TrialLog
+from rt.session.listeners import PipelineListener
 from rt.session.pipeline import Pipeline
 from rt.session.report import EVENTS_FILE, EVENTS_HELD, build_report, startup_figures
 from rt.session.trial import TrialRecord, fault_reason
@@ -70,7 +71,7 @@ class Session:
     (``rt.rigs.rig_for``: SIL with ``opts.sim`` or a forced SIL, else hardware)."""
 
     def __init__(self, cfg: Config, opts: RunOptions, out: TextIO | None = None, err: TextIO | None = None,
-                 rig: Rig | None = None) -> None:
+                 rig: Rig | None = None, listeners: list[PipelineListener] | None = None) -> None:
         self.cfg = cfg
         self.opts = opts
         self.out = out if out is not None else sys.stdout
@@ -83,6 +84,7 @@ class Session:
             rig = rig_for(cfg, sim=opts.sim or opts.forced_sim_reason is not None, fast=bool(opts.fast),
                           rate_hz=self.rate, seed=seed, layout=opts.layout, recording=opts.recording)
         self.rig = rig
+        self.listeners = list(listeners or [])
         self.clock = rig.clock
         self.fast = bool(rig.clock.simulated)
         self.trials = opts.trials if opts.trials is not None else rig.default_trials
@@ -127,8 +129,11 @@ class Session:
         pipe: Pipeline | None = None
         try:
             rig.open()
-            pipe = Pipeline(cfg=self.cfg, opts=self.opts, rig=rig, events=events, rate_hz=self.rate)
+            pipe = Pipeline(cfg=self.cfg, opts=self.opts, rig=rig, events=events, rate_hz=self.rate,
+                            listeners=self.listeners)
             self.pipe = pipe
+            if pipe.listeners:
+                pipe.listeners.on_session_start(pipe)
             rig.attach(pipe.hand_io)
             hand = rig.hand
             hand.set_speeds_raw([int(self.cfg.hand.speed)] * 6)
@@ -159,6 +164,8 @@ class Session:
             wait_for(warm_children)  # a cold start that ended early: let them fill the cache
         finally:
             if pipe is not None:
+                if pipe.listeners:
+                    pipe.listeners.on_session_end(pipe)
                 pipe.notifier.stopping()
                 try:
                     self._open_hand(pipe, timeout_s=1.0)  # SIGTERM / end: safe open pose
@@ -200,6 +207,8 @@ class Session:
             if tr.outcome == "running":
                 pipe.loop.run()
             tr = pipe.finish_trial()
+            if pipe.listeners:
+                pipe.listeners.on_trial_end(pipe, tr)
             self.trial_log.add(tr.to_dict())
             self.traces.append(pipe.trials.last_trace)
             if len(self.traces) > MAX_PLOTTED_TRIALS:  # a long (service) session: bounded memory

@@ -88,13 +88,15 @@ class ObjectIds:
         o = self._known.get(oid)
         return o.class_name if o is not None else oid
 
-    def assign(self, found: list[tuple[str, np.ndarray, np.ndarray]]) -> list[SceneObject]:
+    def assign(self, found: list[Any]) -> list[SceneObject]:
+        """Ids for one detector run's objects (``rt.rigs.FoundObject``: class, centre, size, ...)."""
         out: list[SceneObject] = []
         used: set[str] = set()
-        for cls, xyz, size in found:
+        for f in found:
+            cls, xyz, size = f[0], f[1], f[2]
             cands = [o for o in self._known.values() if o.class_name == cls and o.id not in used]
             best = None
-            if len(cands) == 1 and sum(1 for c, _, _ in found if c == cls) == 1:
+            if len(cands) == 1 and sum(1 for g in found if g[0] == cls) == 1:
                 best = cands[0]
             elif cands:
                 d = [float(np.linalg.norm(np.asarray(o.xyz) - xyz)) for o in cands]
@@ -236,6 +238,8 @@ class TrialFlow:
         self._hold_ns = None
         self._grasp_pending = False
         p.monitor.rearm(tr.t_start_ns)
+        if p.listeners:
+            p.listeners.on_trial_begin(p, tr)
         return tr
 
     def set_phase(self, phase: str, **detail: Any) -> None:
