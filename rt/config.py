@@ -116,6 +116,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                      "the detector path still compiles; the first trial starts once it runs"),
     },
     "control": {
+        "controller": Key(str, "sggm", "sggm (the paper's SG-GM: F(D) of the committed object) | static-mc (the paper's "
+                          "Static-MC baseline: the object's final static gesture closed at control.static_speed_deg_s on the "
+                          "user's myoelectric trigger; SIL only, where the simulated user selects and triggers)",
+                          _choice("sggm", "static-mc")),
         "force_threshold_n": Key(NUM, 4.0, "grip tightening: lock a DOF at this force (N)", _range(0.0, 20.0)),
         "max_force_n": Key(NUM, 0.0, "a locked DOF pushed harder than this (the object pressed into the finger as "
                            "the wrist moves on) yields: its command opens (up to control.yield_rate_deg_s, in proportion to "
@@ -172,6 +176,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "detector_edge_sigma_px": Key(NUM, 2.0, "SIL detector stage: box edge noise (px, 1 sigma)", _range(0.0, 50.0)),
         "hold_s": Key(NUM, 1.5, "how long the simulated user holds still at the grasp point (s)", _range(0.0, 30.0)),
         "min_hold_force_n": Key(NUM, 1.0, "grasp success: every required DOF pushes at least this (N)", _range(0.0, 20.0)),
+        "emg_trigger_delay_s": Key(NUM, 0.3, "Static-MC: the simulated user's myoelectric close trigger comes this long after "
+                                   "the wrist has arrived (s)", _range(0.0, 5.0)),
     },
     "service": {
         "watchdog_s": Key(NUM, 5.0, "systemd WatchdogSec", _range(1.0, 600.0)),

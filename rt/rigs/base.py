@@ -173,6 +173,15 @@ class Rig(ArrivalSchedule, ABC):
         """DoC (0..1) of the intended object at the commit (ground truth only)."""
         return None
 
+    def reach_end_ns(self) -> int | None:
+        """Loop-clock time the user's wrist stops at the grasp point (ground truth only)."""
+        return None
+
+    def user_input(self, now_ns: int) -> Any:
+        """What the user tells a myoelectric controller now (``rt.control.static_session.UserInput``:
+        the selected object, the close trigger); None: this rig has no such user."""
+        return None
+
     def trial_limit_s(self, max_trial_s: float) -> float:
         """How long a reach may last before the trial times out (s)."""
         return max_trial_s

@@ -248,6 +248,24 @@ class SilRig(Rig):
         span = d[0] - d[-1]
         return None if span <= 0 else round(float(np.clip((d[0] - dc) / span, 0.0, 1.0)), 4)
 
+    def user_input(self, now_ns: int) -> Any:
+        """The simulated user: selects the gesture of the object they reach for, and triggers the
+        close ``sim.emg_trigger_delay_s`` after the wrist has arrived (Static-MC)."""
+        from rt.control.static_session import UserInput
+
+        spec = self.spec
+        if spec is None:
+            return None
+        arrived = spec.start_time_s + spec.onset_s + spec.reach_duration_s + float(self.cfg.sim.emg_trigger_delay_s)
+        return UserInput(spec.intended_class, (now_ns - self.camera.t0_ns) * 1e-9 >= arrived)
+
+    def reach_end_ns(self) -> int | None:
+        """Loop-clock time the simulated wrist stops at the grasp point (the reach's end)."""
+        spec = self.spec
+        if spec is None:
+            return None
+        return self.camera.t0_ns + int(round((spec.start_time_s + spec.onset_s + spec.reach_duration_s) * 1e9))
+
     def trial_limit_s(self, max_trial_s: float) -> float:
         """Give up a reach after --max-trial-s, or 4 s after the reach's planned end."""
         if self.spec is not None:

@@ -104,8 +104,17 @@ class Pipeline:
         except ValueError as exc:
             raise ConfigError(f"{cfg.source}: intent.method = {cfg.intent.method!r}: {exc}") from None
         self.library = GestureLibrary.load(cfg.library.path or None)
-        self.controller = GraspController(cfg.control, self.library, self.angle_map, hand_side=cfg.intent.hand_side,
-                                          events=events)
+        self.user_controlled = str(cfg.control.controller) == "static-mc"
+        if self.user_controlled:
+            from rt.control.static_session import StaticMcSession
+
+            if rig.user_input(0) is None and not rig.describe().ground_truth:
+                raise ConfigError(f"{cfg.source}: control.controller = 'static-mc' needs the user's myoelectric "
+                                  "selection and trigger: only the SIL's simulated user gives them (use --sim)")
+            self.controller: Any = StaticMcSession(cfg.control, self.library, self.angle_map, events=events)
+        else:
+            self.controller = GraspController(cfg.control, self.library, self.angle_map, hand_side=cfg.intent.hand_side,
+                                              events=events)
         self.ids = ObjectIds()
         self.gc = IdleCollector()
         self.notifier = Notifier()
@@ -348,6 +357,8 @@ class Pipeline:
         if not self.have_frame or self.trials.phase in ("done", "idle"):
             return
         self.hand_io.feedback(self.fb)
+        if self.user_controlled:
+            self.controller.user = self.rig.user_input(self.clock.now_ns())
         cmd = self.controller.step(self.now_s(), self.wrist if self.wrist_ok else None, self.frame_time_s(),
                                    self.est, self.fb)
         self.cmd_state = cmd.state

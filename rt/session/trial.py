@@ -48,6 +48,8 @@ class TrialRecord:
     r2_per_dof_to_contact: list[float | None] | None = None
     decision_doc: float | None = None
     decision_time_s: float | None = None
+    # how long the grasp went on after the (simulated) wrist had stopped: HOLD - reach end (SIL)
+    grasp_after_reach_s: float | None = None
     spacing_m: float | None = None
     layout: str | None = None
     objects: list[dict[str, Any]] = field(default_factory=list)
@@ -298,6 +300,9 @@ class TrialFlow:
         end = self._hold_ns if self._hold_ns is not None else p.clock.now_ns()
         start = self._t_move_ns if self._t_move_ns is not None else tr.t_start_ns
         tr.duration_s = round((end - start) * 1e-9, 4)
+        reach_end = p.rig.reach_end_ns()
+        if reach_end is not None:
+            tr.grasp_after_reach_s = round((end - reach_end) * 1e-9, 4)
         self.set_phase("grasped", success=tr.success)
 
     # ------------------------------------------------------------------ the trial stage

@@ -1,0 +1,1 @@
+"""Benchmark suites over rigs: the paper's experiment (``paper``), shadow estimators (``shadow``), figures."""
