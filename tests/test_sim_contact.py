@@ -73,15 +73,20 @@ def test_real_emulator_grasp_succeeds_only_when_closing_on_the_intended_object(s
     t_end = spec.end_s
     c = w.apply_contact(model, t_end, amap)
     assert c is not None and c.object_id == spec.intended_id
-    # semi-fist only: no force -> no grasp
-    semi = amap.to_raw(np.radians([30, 30, 30, 30, 10, 30]))
-    _command(model, semi)
+    # semi-fist only: no grasp. Its thumb bend (10 deg) is short of every class's thumb
+    # contact, so that digit pushes nothing; fingers already past their contact may press
+    req = list(contact.required_dofs(c.class_name))
+    semi_rad = np.radians([30, 30, 30, 30, 10, 30])
+    short = [i for i in req if semi_rad[i] < c.alpha_rad[i] - math.radians(1)]
+    assert contact.THUMB_BEND in short, (c.class_name, np.degrees(c.alpha_rad))
+    _command(model, amap.to_raw(semi_rad))
     now[0] += 2.0
     model.update()
     forces = amap.forces_n(model.force)
+    assert np.all(forces[short] < 0.5), forces  # no contact, no force
     ok, reason = w.grasp_success(forces, amap.to_rad(model.angle))
-    if np.all(np.nan_to_num(c.alpha_rad[list(contact.required_dofs(c.class_name))]) > math.radians(31)):
-        assert not ok and "pushes" in reason
+    assert not ok
+    assert any(f"{R.DOF_NAMES[i]} pushes" in reason or f"{R.DOF_NAMES[i]} at" in reason for i in short), reason
     # close 15 deg past the contact on the touching DOFs: force stop at FORCE_SET -> held
     goal = np.where(np.isfinite(c.alpha_rad), c.alpha_rad + math.radians(15), math.radians(30))
     _command(model, amap.to_raw(np.minimum(goal, amap.alpha_max_rad), clip=True))
@@ -97,6 +102,33 @@ def test_real_emulator_grasp_succeeds_only_when_closing_on_the_intended_object(s
     now[0] += 2.0
     model.update()
     assert not w.grasp_success(amap.forces_n(model.force), amap.to_rad(model.angle))[0]
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_a_firm_grasp_of_the_wrong_object_is_no_success(seed: int) -> None:
+    """The wrist goes to another object than the intended one and the hand closes on it
+    exactly as it would on the right one: the contact is that object and the rule says no."""
+    amap = AngleMap.load()
+    now = [0.0]
+    model = HandModel(clock=lambda: now[0])
+    w = SimWorld(seed=seed, spacing_m=0.30)
+    spec = w.new_trial(0)
+    other = next(o for o in spec.objects if o.id != spec.intended_id)
+    spec = w.new_trial(0, hand_model=model, reach_to=other.id)
+    assert spec.intended_id != other.id
+    c = w.apply_contact(model, spec.end_s, amap)
+    assert c is not None and c.object_id == other.id
+    goal = np.where(np.isfinite(c.alpha_rad), c.alpha_rad + math.radians(15), math.radians(30))
+    _command(model, amap.to_raw(np.minimum(goal, amap.alpha_max_rad), clip=True))
+    now[0] += 2.0
+    model.update()
+    forces = amap.forces_n(model.force)
+    req = list(contact.required_dofs(c.class_name))
+    assert np.all(forces[req] > 1.0)  # held firmly ...
+    held, _ = contact.grasp_success(c, other.id, forces, amap.to_rad(model.angle))
+    assert held  # ... it would count, had that object been the intended one
+    ok, reason = w.grasp_success(forces, amap.to_rad(model.angle), t=spec.end_s)
+    assert not ok and f"hand is at {other.id}" in reason and f"not the intended {spec.intended_id}" in reason
 
 
 def test_success_rule_reasons() -> None:

@@ -40,16 +40,28 @@ def test_marker_tracker_follows_the_rendered_wrist_marker() -> None:
 
 
 def test_object_estimates_from_rendered_depth_and_sil_boxes() -> None:
-    w = SimWorld(seed=2)
-    det = SimDetector(w, miss_p=0.0)
-    errs = []
-    for k in range(3):
-        w.new_trial(k)
-        _, depth = w.render(0.0, k)
-        truth = {o.class_name: np.array(o.xyz) for o in w.objects_in_camera(0.0)}
-        for d in det.detect_at(0.0, k):
-            est = estimate_object(depth, w.intrinsics, d.box)
-            assert est is not None, d
-            errs.append(np.linalg.norm(est.position - truth[d.class_name]))
-    # a single view sees the near surface: centres land a few cm toward the camera
-    assert np.median(errs) < 0.07
+    """The real estimator on rendered depth inside the SIL stage's boxes: the projected
+    boxes of the geometric stage and the visible-pixel boxes of the calibrated one.
+
+    Measured (this seed, 3 trials x 3 objects): median 0.48 cm, max 1.38 cm (geometric);
+    seeds 2-6: medians 0.37-0.77 cm, maxima 1.31-1.64 cm; the calibrated stage's boxes (the
+    objects it reports): median 0.43-0.64 cm. Bounds: median < 1.0 cm (1.3x the worst seed's
+    median, 2x this one's), max < 2.5 cm (1.5x the worst maximum). A centre that is not
+    completed behind the visible surface lands ~2-5 cm off (half an object's depth)."""
+    errs: dict[str, list[float]] = {"geometric": [], "calibrated": []}
+    for model in errs:
+        w = SimWorld(seed=2)
+        det = SimDetector(w, miss_p=0.0, model=model)
+        for k in range(3):
+            w.new_trial(k)
+            _, depth = w.render(0.0, k)
+            truth = {o.class_name: np.array(o.xyz) for o in w.objects_in_camera(0.0)}
+            for d in det.detect_at(0.0, k):
+                if d.class_name not in truth:  # a confused class: not this test's business
+                    continue
+                est = estimate_object(depth, w.intrinsics, d.box)
+                assert est is not None, d
+                errs[model].append(float(np.linalg.norm(est.position - truth[d.class_name])))
+    assert len(errs["geometric"]) == 9 and len(errs["calibrated"]) >= 3
+    for model, e in errs.items():
+        assert np.median(e) < 0.010 and max(e) < 0.025, (model, np.round(e, 4))

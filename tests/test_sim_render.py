@@ -80,6 +80,32 @@ def test_kernels_equal_numpy_reference_rays() -> None:
     assert np.max(np.abs(r.color[pix[:, 1], pix[:, 0]].astype(int) - bgr)) <= 1
 
 
+def test_visibility_statistics_equal_the_reference() -> None:
+    """Per object: silhouette pixels (the object rendered alone) and visible pixels (its
+    id in the full render) with their boxes; an occluder in front of object 0 hides part
+    of it; the mask is left clear for the next frame."""
+    occluder = (box(np.array([0.03, -0.30, 0.18]), (0.012, 0.012, 0.012), (128, 128, 128), np.eye(3)), 100)
+    prims = [*_scene(), occluder]
+    rot_cw, t_cw, rot_wc, pos = _pose()
+    alone = {}
+    r = _renderer()
+    for p, ident in prims:
+        if ident < render.MAX_OBJECTS:
+            r.set_static([(p, ident)])
+            r.render(rot_cw, t_cw, rot_wc, pos)
+            alone[ident] = r.idbuf == ident
+    r.set_static(prims)
+    r.render(rot_cw, t_cw, rot_wc, pos)
+    ref = render.visibility_numpy(r.idbuf, alone)
+    np.testing.assert_array_equal(r.stats, ref)
+    assert not r.maskbuf.any()
+    assert r.stats[0, render.STAT_VISIBLE] < 0.9 * r.stats[0, render.STAT_FULL]  # the occluder hides part of it
+    assert all(r.stats[k, render.STAT_FULL] > 0 for k in range(5))
+    # a second frame from the same buffers gives the same statistics (nothing carried over)
+    r.render(rot_cw, t_cw, rot_wc, pos)
+    np.testing.assert_array_equal(r.stats, ref)
+
+
 def test_culling_rectangles_lose_nothing() -> None:
     r = _renderer()
     r.set_static(_scene())
@@ -90,7 +116,7 @@ def test_culling_rectangles_lose_nothing() -> None:
     full[:, 2], full[:, 3] = INTR.width, INTR.height
     render.background_kernel(rot_wc, pos, INTR.fx, INTR.fy, INTR.ppx, INTR.ppy, r.env, r.env_bgr, r.zbuf, r.idbuf, r.color)
     render.raycast_kernel(r.cam, full, r.n, INTR.fx, INTR.fy, INTR.ppx, INTR.ppy, r.to_light_cam, r.ambient,
-                          r.zbuf, r.idbuf, r.color)
+                          r.zbuf, r.idbuf, r.color, r.maskbuf, r.stats)
     np.testing.assert_array_equal(id_culled, r.idbuf)
     np.testing.assert_array_equal(z_culled, r.zbuf)
 

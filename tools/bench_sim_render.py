@@ -57,7 +57,8 @@ def main() -> int:
         b = time.perf_counter()
         to_camera_kernel(r.world, r.n, rot_cw, t_cw, r.fx, r.fy, r.cx, r.cy, r.width, r.height, r.cam, r.rects)
         c = time.perf_counter()
-        raycast_kernel(r.cam, r.rects, r.n, r.fx, r.fy, r.cx, r.cy, r.to_light_cam, r.ambient, r.zbuf, r.idbuf, r.color)
+        raycast_kernel(r.cam, r.rects, r.n, r.fx, r.fy, r.cx, r.cy, r.to_light_cam, r.ambient, r.zbuf, r.idbuf, r.color,
+                       r.maskbuf, r.stats)
         d = time.perf_counter()
         sensor_kernel(r.zbuf, w.depth, r.color, w.noise.gauss, w.noise.unif, w.noise.color_noise(s.color_sigma),
                       table_starts(w.noise.offsets(k), w.depth.size), s.depth_k_per_m, s.min_z_m, s.max_z_m, 0.001, s.drop_base, s.drop_edge,

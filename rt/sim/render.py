@@ -11,7 +11,9 @@ Kernels (``numba.njit(cache=True, nogil=True)``), each beside a numpy reference:
 - ``to_camera_kernel``: world -> camera transform of the packed primitives and
   their screen-space culling rectangles (bounding-sphere projection).
 - ``raycast_kernel``: per primitive, per pixel of its rectangle: exact ray/primitive
-  intersection, z-buffer, Lambert shading (ambient + diffuse), emissive marker.
+  intersection, z-buffer, Lambert shading (ambient + diffuse), emissive marker; then
+  each object's visibility (silhouette and visible pixel counts and boxes, ``stats``)
+  for the SIL detector stage's occlusion (``visibility_numpy`` is its reference).
 - ``sensor_kernel`` (in ``rt.sim.d455``): depth noise, dropped pixels, colour noise.
 
 ``raycast_rays_numpy`` is the plain reference for a list of pixels.
@@ -31,6 +33,12 @@ K_KIND, K_P0, K_P1, K_R, K_HALF, K_ROT, K_COL, K_ID, K_EMIT, K_BS = 0, 1, 4, 7, 
 PRIM_COLS = 29
 NEAR_M = 0.02
 NO_HIT = np.float32(np.inf)
+# visibility statistics (``raycast_kernel``): one int32 row per object id 0 .. MAX_OBJECTS-1:
+# silhouette pixels (the object alone), visible pixels (not hidden), and the two pixel boxes
+# (u0, v0, u1, v1 inclusive)
+MAX_OBJECTS = 16
+STAT_FULL, STAT_VISIBLE, STAT_VIS_BOX, STAT_FULL_BOX = 0, 1, 2, 6
+STAT_COLS = 10
 
 
 def pack_primitives(prims: list[tuple[Primitive, int]], out: np.ndarray) -> int:
@@ -296,15 +304,29 @@ def _hit_row(prim, dx, dy, dz):  # pragma: no cover - numba
 
 
 @kernel
-def raycast_kernel(cam, rects, n, fx, fy, cx, cy, to_light, ambient, zbuf, idbuf, color):  # pragma: no cover - numba
+def raycast_kernel(cam, rects, n, fx, fy, cx, cy, to_light, ambient, zbuf, idbuf, color, maskbuf,
+                   stats):  # pragma: no cover - numba
     """Render the n camera-frame primitives over the buffers ``background_kernel``
     filled: zbuf float32 [H, W] (z in metres, inf = no hit), idbuf int16 [H, W] (object
-    id), color uint8 [H, W, 3]."""
+    id), color uint8 [H, W, 3]; then the visibility statistics of the objects (ids 0 ..
+    MAX_OBJECTS - 1) into ``stats`` int32 [MAX_OBJECTS, STAT_COLS] (see ``STAT_*``).
+
+    ``maskbuf`` uint16 [H, W], all zero on entry and on return: while ray casting, bit k
+    of a pixel is set when a primitive of object k is hit there in front of the
+    background planes, whatever primitive lies in front of it (the object's own
+    silhouette, as if nothing occluded it; objects must come before the arm in ``cam``,
+    as ``SceneRenderer`` packs them, and a part both behind another object and below the
+    table top would count); the statistics pass reads and clears it over the objects'
+    rectangles. Visible pixels are those whose final id is k (not hidden by the arm or
+    another object)."""
     inv_fx = 1.0 / fx
     inv_fy = 1.0 / fy
     for i in range(n):
         prim = cam[i]
         ident = int(prim[K_ID])
+        bit = 0
+        if ident >= 0 and ident < MAX_OBJECTS:
+            bit = 1 << ident
         emissive = prim[K_EMIT] > 0.5
         c0 = prim[K_COL]
         c1 = prim[K_COL + 1]
@@ -314,6 +336,10 @@ def raycast_kernel(cam, rects, n, fx, fy, cx, cy, to_light, ambient, zbuf, idbuf
             for u in range(rects[i, 0], rects[i, 2]):
                 dx = (u - cx) * inv_fx
                 t, nx, ny, nz = _hit_row(prim, dx, dy, 1.0)
+                if bit != 0 and (t < zbuf[v, u] or (t < np.inf and idbuf[v, u] >= 0)):
+                    # in front of the background planes (a part below the table top is
+                    # not silhouette), or behind another primitive (occluded)
+                    maskbuf[v, u] = maskbuf[v, u] | bit
                 if t < zbuf[v, u]:
                     zbuf[v, u] = t
                     idbuf[v, u] = ident
@@ -333,6 +359,78 @@ def raycast_kernel(cam, rects, n, fx, fy, cx, cy, to_light, ambient, zbuf, idbuf
                         color[v, u, 0] = int(min(c0 * s, 255.0))
                         color[v, u, 1] = int(min(c1 * s, 255.0))
                         color[v, u, 2] = int(min(c2 * s, 255.0))
+    _visibility_stats(cam, rects, n, idbuf, maskbuf, stats)
+
+
+@helper
+def _visibility_stats(cam, rects, n, idbuf, maskbuf, stats):  # pragma: no cover - numba
+    """Per object id k: silhouette pixels (mask bit k) and visible pixels (id k), each with
+    its pixel bounding box (inclusive; empty: count 0 and the box undefined); clears the
+    mask over the union of the objects' rectangles (the only place it was written)."""
+    height = idbuf.shape[0]
+    width = idbuf.shape[1]
+    for k in range(MAX_OBJECTS):
+        stats[k, STAT_FULL] = 0
+        stats[k, STAT_VISIBLE] = 0
+        for b in range(2):
+            stats[k, STAT_VIS_BOX + 4 * b] = width
+            stats[k, STAT_VIS_BOX + 4 * b + 1] = height
+            stats[k, STAT_VIS_BOX + 4 * b + 2] = -1
+            stats[k, STAT_VIS_BOX + 4 * b + 3] = -1
+    u0 = width
+    v0 = height
+    u1 = 0
+    v1 = 0
+    for i in range(n):
+        ident = int(cam[i, K_ID])
+        if ident >= 0 and ident < MAX_OBJECTS and rects[i, 2] > rects[i, 0] and rects[i, 3] > rects[i, 1]:
+            u0 = min(u0, rects[i, 0])
+            v0 = min(v0, rects[i, 1])
+            u1 = max(u1, rects[i, 2])
+            v1 = max(v1, rects[i, 3])
+    for v in range(v0, v1):
+        for u in range(u0, u1):
+            m = maskbuf[v, u]
+            if m != 0:
+                maskbuf[v, u] = 0
+                for k in range(MAX_OBJECTS):
+                    if m & (1 << k):
+                        stats[k, STAT_FULL] += 1
+                        _grow(stats, k, STAT_FULL_BOX, u, v)
+            k = int(idbuf[v, u])
+            if k >= 0 and k < MAX_OBJECTS:
+                stats[k, STAT_VISIBLE] += 1
+                _grow(stats, k, STAT_VIS_BOX, u, v)
+
+
+@helper
+def _grow(stats, k, col, u, v):  # pragma: no cover - numba
+    if u < stats[k, col]:
+        stats[k, col] = u
+    if v < stats[k, col + 1]:
+        stats[k, col + 1] = v
+    if u > stats[k, col + 2]:
+        stats[k, col + 2] = u
+    if v > stats[k, col + 3]:
+        stats[k, col + 3] = v
+
+
+def visibility_numpy(idbuf: np.ndarray, silhouettes: dict[int, np.ndarray]) -> np.ndarray:
+    """Reference of the statistics pass: ``silhouettes`` {object id: bool [H, W] mask of its
+    own pixels}; returns the ``stats`` rows [MAX_OBJECTS, STAT_COLS]."""
+    h, w = idbuf.shape
+    out = np.zeros((MAX_OBJECTS, STAT_COLS), dtype=np.int64)
+    out[:, [STAT_VIS_BOX, STAT_FULL_BOX]] = w
+    out[:, [STAT_VIS_BOX + 1, STAT_FULL_BOX + 1]] = h
+    out[:, [STAT_VIS_BOX + 2, STAT_VIS_BOX + 3, STAT_FULL_BOX + 2, STAT_FULL_BOX + 3]] = -1
+    for k in range(MAX_OBJECTS):
+        for col, count, mask in ((STAT_VIS_BOX, STAT_VISIBLE, idbuf == k), (STAT_FULL_BOX, STAT_FULL, silhouettes.get(k))):
+            if mask is None or not mask.any():
+                continue
+            v, u = np.nonzero(mask)
+            out[k, count] = len(u)
+            out[k, col : col + 4] = (u.min(), v.min(), u.max(), v.max())
+    return out
 
 
 @kernel
@@ -545,6 +643,8 @@ class SceneRenderer:
         self.zbuf = np.full((self.height, self.width), np.inf, dtype=np.float32)
         self.idbuf = np.full((self.height, self.width), -1, dtype=np.int16)
         self.color = np.zeros((self.height, self.width, 3), dtype=np.uint8)
+        self.maskbuf = np.zeros((self.height, self.width), dtype=np.uint16)
+        self.stats = np.zeros((MAX_OBJECTS, STAT_COLS), dtype=np.int32)
         self.ambient = float(ambient)
         self.env = np.asarray(env, dtype=np.float64)
         self.env_bgr = np.asarray(env_bgr, dtype=np.float64)
@@ -569,4 +669,4 @@ class SceneRenderer:
         to_camera_kernel(self.world, self.n, rot_cw, t_cw, self.fx, self.fy, self.cx, self.cy,
                          self.width, self.height, self.cam, self.rects)
         raycast_kernel(self.cam, self.rects, self.n, self.fx, self.fy, self.cx, self.cy,
-                       self.to_light_cam, self.ambient, self.zbuf, self.idbuf, self.color)
+                       self.to_light_cam, self.ambient, self.zbuf, self.idbuf, self.color, self.maskbuf, self.stats)

@@ -30,7 +30,7 @@ from rt.sim.d455 import (
 )
 from rt.sim.objects import CLASSES, approach_frame, grip_point_local, object_size
 from rt.sim.reach import ReachParams, ReachPlan, min_jerk, plan_reach
-from rt.sim.render import SceneRenderer
+from rt.sim.render import MAX_OBJECTS, STAT_COLS, SceneRenderer
 
 try:  # the intent room's type (same fields)
     from rt.intent.base import SceneObject
@@ -45,6 +45,7 @@ except ImportError:  # pragma: no cover - only while the intent room is absent
 
 
 SEMI_FIST_RAD = np.radians([30.0, 30.0, 30.0, 30.0, 10.0, 30.0])
+VISIBILITY_FRAMES = 256  # renders whose per-object visibility is kept for the detector stage
 REST_H = np.array([-0.15, 0.0, 1.0])
 REST_N = np.array([-0.35, 0.94, 0.0])
 
@@ -145,6 +146,12 @@ class SimWorld:
         self._sent: np.ndarray | None = None
         self._stale = False
         self.last_render: tuple[float, int] = (0.0, 0)
+        # per-object visibility of the last VISIBILITY_FRAMES renders (rt.sim.render stats),
+        # keyed by (trial serial, frame index): the detector stage runs on a worker thread,
+        # frames behind the renderer
+        self._trial_serial = 0
+        self._vis = np.zeros((VISIBILITY_FRAMES, MAX_OBJECTS, STAT_COLS), dtype=np.int32)
+        self._vis_key = np.full((VISIBILITY_FRAMES, 2), -1, dtype=np.int64)
 
     @classmethod
     def from_config(cls, cfg, seed: int | None = None) -> SimWorld:  # noqa: ANN001 - rt.config.Config
@@ -159,16 +166,25 @@ class SimWorld:
 
     # ------------------------------------------------------------------ trials
 
-    def new_trial(self, index: int, start_time_s: float = 0.0, hand_model=None) -> TrialSpec:  # noqa: ANN001
+    def new_trial(self, index: int, start_time_s: float = 0.0, hand_model=None,  # noqa: ANN001
+                  reach_to: str | None = None) -> TrialSpec:
         """Lay out trial ``index`` (deterministic given the seed) starting at ``start_time_s``.
         With ``hand_model`` (the emulator's ``HandModel``) the previous trial's object is
-        taken out of the hand at once; otherwise the next ``apply_contact`` does it."""
+        taken out of the hand at once; otherwise the next ``apply_contact`` does it.
+        ``reach_to``: an object id the wrist reaches for instead of the intended one (the
+        scene and the intended object stay what the seed gives: a test of the wrong-object
+        rule)."""
         rng = np.random.default_rng(np.random.SeedSequence([self.seed, int(index)]))
         placed, spacing = scene.layout_objects(self.layout, self.spacing_m, rng)
         intended = placed[int(rng.integers(len(placed)))]
-        h_f, n_f = approach_frame(intended.class_name)
-        grip = intended.base + grip_point_local(intended.class_name)
-        target = contact.nominal_wrist(intended.class_name, grip, h_f, n_f)
+        goal = intended
+        if reach_to is not None:
+            goal = next((o for o in placed if o.id == reach_to), None)
+            if goal is None:
+                raise ValueError(f"reach_to {reach_to!r}: no such object (trial has {[o.id for o in placed]})")
+        h_f, n_f = approach_frame(goal.class_name)
+        grip = goal.base + grip_point_local(goal.class_name)
+        target = contact.nominal_wrist(goal.class_name, grip, h_f, n_f)
         plan = plan_reach(scene.WRIST_START, target, rng, self.reach_params)
         centre = intended.centre_world()
         d0 = float(math.hypot(centre[0] - plan.start[0], centre[2] - plan.start[2]))
@@ -186,6 +202,7 @@ class SimWorld:
         for k, o in enumerate(placed):
             prims += [(p, k) for p in o.primitives_world()]
         self._renderer.set_static(prims)
+        self._trial_serial += 1
         self._contact = None
         self._stale = True  # the emulator may still hold the previous trial's object
         self._applied = False
@@ -275,7 +292,22 @@ class SimWorld:
         sensor_kernel(r.zbuf, self.depth, r.color, self.noise.gauss, self.noise.unif, self.noise.color_noise(s.color_sigma),
                       table_starts(self.noise.offsets(frame_index), self.depth.size), s.depth_k_per_m, s.min_z_m, s.max_z_m, self.intrinsics.depth_scale,
                       s.drop_base, s.drop_edge, s.edge_step_rel, s.drop_border, s.border_px, s.color_sigma > 0)
+        slot = int(frame_index) % VISIBILITY_FRAMES
+        self._vis[slot] = r.stats
+        self._vis_key[slot, 0] = self._trial_serial
+        self._vis_key[slot, 1] = int(frame_index)
         return r.color, self.depth
+
+    def visibility(self, frame_index: int) -> np.ndarray | None:
+        """Per-object visibility of the render of ``frame_index`` in the current trial, or
+        None when it was not rendered (or is more than ``VISIBILITY_FRAMES`` renders old):
+        int32 [n_objects, STAT_COLS], row k = the trial's object k, columns
+        ``rt.sim.render.STAT_*`` (silhouette pixels, visible pixels, visible and silhouette
+        pixel boxes). A copy."""
+        slot = int(frame_index) % VISIBILITY_FRAMES
+        if self._vis_key[slot, 0] != self._trial_serial or self._vis_key[slot, 1] != int(frame_index):
+            return None
+        return self._vis[slot, : len(self._t().placed)].copy()
 
     @property
     def id_buffer(self) -> np.ndarray:
