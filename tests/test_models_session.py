@@ -91,19 +91,65 @@ def test_yolox_buffers_reused_and_match_plain_run() -> None:
         np.testing.assert_array_equal(out[s.output_names[0]], ref)
 
 
-def test_run_allocates_nothing_in_steady_state(tmp_path: Path) -> None:
+def _big_model(path: Path) -> Path:
+    """y = x * 2 over a 1 MiB float32 tensor: a run is fast, its output large."""
+    x = helper.make_tensor_value_info("x", TensorProto.FLOAT, [1, 256, 1024])
+    y = helper.make_tensor_value_info("y", TensorProto.FLOAT, [1, 256, 1024])
+    two = helper.make_tensor("two", TensorProto.FLOAT, [], [2.0])
+    graph = helper.make_graph([helper.make_node("Mul", ["x", "two"], ["y"])], "g", [x], [y], initializer=[two])
+    model = helper.make_model(graph, opset_imports=[helper.make_opsetid("", 13)])
+    model.ir_version = 8
+    onnx.save(model, path)
+    return path
+
+
+def _rss_kb() -> int:
+    for line in open("/proc/self/status"):
+        if line.startswith("VmRSS:"):
+            return int(line.split()[1])
+    raise AssertionError("no VmRSS in /proc/self/status")
+
+
+def test_run_writes_into_the_same_buffers_and_keeps_no_memory(tmp_path: Path) -> None:
+    """What can be seen of "allocates nothing" from Python, each part named:
+
+    - the outputs are written in place: same array objects and data pointers on every run,
+      and they hold the result for the *current* input (a rebinding to memory that
+      onnxruntime allocates would leave these buffers stale);
+    - no Python-level allocation is kept per run (tracemalloc; it does not see
+      onnxruntime's native allocations);
+    - resident memory does not grow over 300 runs with a 1 MiB output (a leak of 1 KiB a
+      run or more would show). Native allocations that onnxruntime makes and frees inside
+      a run are not visible from here and are not claimed either way."""
     import tracemalloc
 
-    s = OnnxSession(_two_input_model(tmp_path / "m.onnx"), threads=1)
-    tracemalloc.start()
-    for _ in range(20):
+    s = OnnxSession(_big_model(tmp_path / "big.onnx"), threads=1)
+    y = s.outputs["y"]
+    y_id, y_ptr, in_ptr = id(y), y.ctypes.data, s.input.ctypes.data
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        x = rng.normal(size=s.input.shape).astype(np.float32)
+        s.input[...] = x
+        out = s.run()
+        assert id(out["y"]) == y_id and out["y"].ctypes.data == y_ptr and s.input.ctypes.data == in_ptr
+        np.testing.assert_array_equal(out["y"], x * 2)
+    for _ in range(100):  # settle: lazily touched pages, allocator pools
         s.run()
+    before = _rss_kb()
+    for i in range(300):
+        s.input[0, 0, 0] = i
+        s.run()
+    grown = _rss_kb() - before
+    assert grown < 300, f"resident memory grew {grown} KiB over 300 runs"
+    tracemalloc.start()
     try:
+        for _ in range(20):
+            s.run()
         before, _ = tracemalloc.get_traced_memory()
         for i in range(200):
-            s.inputs["a"][0, 0, 0] = i
+            s.input[0, 0, 0] = i
             s.run()
         after, _ = tracemalloc.get_traced_memory()
     finally:
         tracemalloc.stop()
-    assert after - before < 1024, f"{after - before} bytes kept after 200 runs"
+    assert after - before < 1024, f"{after - before} bytes of Python objects kept after 200 runs"

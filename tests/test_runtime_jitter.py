@@ -26,21 +26,63 @@ def test_off_settings_report_off():
     assert apply_jitter_settings(cfg) == {"cpu_affinity": "off", "sched_fifo": "off", "gc_freeze": "off"}
 
 
-def test_cpu_affinity_to_the_current_set_applies_and_bad_cpu_fails():
+def test_cpu_affinity_is_applied_and_bad_cpu_fails():
     current = sorted(os.sched_getaffinity(0))
     try:
+        one = current[-1]
+        assert apply_cpu_affinity([one]).startswith("applied")
+        assert os.sched_getaffinity(0) == {one}  # what was reported is what the kernel holds
         assert apply_cpu_affinity(current).startswith("applied")
+        assert os.sched_getaffinity(0) == set(current)
         assert apply_cpu_affinity([100000]).startswith("failed")
+        assert os.sched_getaffinity(0) == set(current)  # a failure changes nothing
     finally:
         os.sched_setaffinity(0, current)
 
 
-def test_sched_fifo_outcome_is_reported_in_its_own_thread():
-    out: list[str] = []
-    t = threading.Thread(target=lambda: out.append(apply_sched_fifo(True, 1)))
+def _fifo_permitted() -> bool:
+    """Whether this process may set SCHED_FIFO at all (probed in a throw-away thread)."""
+    got: list[bool] = []
+
+    def probe() -> None:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
+            got.append(True)
+        except PermissionError:
+            got.append(False)
+
+    t = threading.Thread(target=probe)
     t.start()
     t.join()
-    assert out[0].startswith(("applied", "not permitted", "failed"))
+    return got[0]
+
+
+def test_sched_fifo_outcome_is_the_threads_real_policy():
+    """The reported outcome matches the kernel's view of the calling thread (and only of
+    it: the main thread keeps its policy); which outcome depends on the machine's rights,
+    probed independently."""
+    if not hasattr(os, "SCHED_FIFO"):
+        assert apply_sched_fifo(True, 1) == "unsupported on this OS"
+        return
+    main_policy = os.sched_getscheduler(0)
+    seen: list[tuple[str, int, int]] = []
+
+    def run() -> None:
+        msg = apply_sched_fifo(True, 3)
+        seen.append((msg, os.sched_getscheduler(0), os.sched_getparam(0).sched_priority))
+
+    t = threading.Thread(target=run)
+    t.start()
+    t.join()
+    msg, policy, prio = seen[0]
+    if _fifo_permitted():
+        assert msg == "applied SCHED_FIFO priority 3 (loop thread)", msg
+        assert policy == os.SCHED_FIFO and prio == 3
+    else:
+        assert msg.startswith("not permitted"), msg
+        assert policy == os.SCHED_OTHER
+    assert os.sched_getscheduler(0) == main_policy  # per thread, not the process
+    assert apply_sched_fifo(False, 3) == "off"
 
 
 def test_gc_freeze_and_idle_collection():

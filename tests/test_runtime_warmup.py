@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import subprocess
 import time
 from typing import Any
@@ -128,8 +129,47 @@ def test_cold_start_forks_renderer_and_detector_children(monkeypatch: pytest.Mon
     assert [j for j, _ in made] == ["estimator", "shape"]
 
 
+def _niceness_of(pid: int) -> int | None:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return int(fh.read().rsplit(")", 1)[1].split()[16])  # field 19: nice
+    except (OSError, IndexError, ValueError):
+        return None
+
+
 def test_spawned_child_fallback_runs_a_job_at_its_niceness() -> None:
     # the fallback when the process already runs threads: a fresh ``python -m rt.warmup JOB NICE``
+    base = os.nice(0)
     child = warmup.SpawnedChild("shape", nice=5)
     assert child.job == "shape" and child.args[-2:] == ["shape", "5"]
-    assert child.wait(120) == 0
+    seen: set[int] = set()
+    while child.poll() is None:  # the child renices itself before its job (numba import: > 0.3 s)
+        n = _niceness_of(child.pid)
+        if n is not None:
+            seen.add(n)
+        time.sleep(0.005)
+    assert child.returncode == 0
+    assert min(base + 5, 19) in seen, f"the child never ran at nice {min(base + 5, 19)} (seen {sorted(seen)})"
+    assert seen <= {base, min(base + 5, 19)}
+
+
+def test_forked_children_run_at_the_niceness_they_are_given(tmp_path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """The real cold-start set: the detector path's children yield the CPU (nice +NICE over
+    the session), the renderer's run at the session's own niceness."""
+    base = os.nice(0)
+
+    def record(name: str):  # noqa: ANN202
+        return lambda *a: (tmp_path / name).write_text(str(os.nice(0)))
+
+    monkeypatch.setattr(warmup, "cache_is_cold", lambda dispatchers=None: True)
+    monkeypatch.setattr(warmup.threading, "active_count", lambda: 1)
+    monkeypatch.setattr(warmup, "_init_numba_target", lambda: None)
+    monkeypatch.setattr(warmup, "JOBS", {"estimator": record("estimator"), "shape": record("shape")})
+    monkeypatch.setattr(warmup, "warm_renderer", lambda width, part: record(f"render-{part}")())
+    children = warmup.start_background_warmup(sil_camera_width=640)
+    assert all(isinstance(c, warmup.ForkedChild) for c in children)
+    for c in children:
+        assert c.wait(20) == 0, c.job
+    got = {c.job: int((tmp_path / c.job).read_text()) for c in children}
+    detector_nice = min(base + warmup.NICE, 19)
+    assert got == {"render-raycast": base, "render-frame": base, "estimator": detector_nice, "shape": detector_nice}
