@@ -4,6 +4,8 @@ handling against a mock pipeline."""
 
 from __future__ import annotations
 
+import os
+import platform
 import sys
 import time
 from pathlib import Path
@@ -17,10 +19,21 @@ from rt.camera.realsense import INSTALL_HINT, NO_DEVICE, RealSenseSource, import
 from rt.errors import CameraEndOfStream, CameraError, ConfigError
 
 
+def _runtime_required() -> bool:
+    """CI (``REQUIRE_SHARED_DATA=1``, set by ``.ci/run``, which installs libusb-1.0) on a
+    machine where pyproject.toml installs pyrealsense2:
+    pyrealsense2 and its native libraries must load, so a broken runtime fails there
+    instead of skipping the playback tests."""
+    # pyproject.toml installs pyrealsense2 where PyPI has wheels for it (x86_64)
+    return os.environ.get("REQUIRE_SHARED_DATA") == "1" and platform.machine() in ("x86_64", "AMD64")
+
+
 def _real_rs():
     try:
         return import_pyrealsense2()
     except CameraError as exc:
+        if _runtime_required():
+            pytest.fail(f"pyrealsense2 not loadable under REQUIRE_SHARED_DATA=1 (CI installs its runtime): {exc}")
         pytest.skip(f"pyrealsense2 not loadable here: {exc}")
 
 
@@ -31,6 +44,8 @@ def test_no_device_gives_clear_error() -> None:
     try:
         rs = import_pyrealsense2()
     except CameraError:  # pyrealsense2 (or libusb) missing: the error says what to install
+        if _runtime_required():
+            raise
         rs = None
     if rs is not None and len(rs.context().query_devices()) > 0:
         pytest.skip("a RealSense device is attached")

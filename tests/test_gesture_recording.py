@@ -116,15 +116,13 @@ def test_recording_with_class_filter_and_errors(tmp_path):
 
 def test_cli_recording_runs_the_real_models(tmp_path, capsys):
     from rt.cli import main
-    from rt.errors import ModelError
     from rt.perception.detector import Detector
     from rt.perception.hand_pipeline import HandPipeline
 
-    try:
-        Detector()
-        HandPipeline()
-    except ModelError as exc:
-        pytest.skip(f"shipped ONNX models not available: {exc}")
+    # the models ship in models_onnx/ (hash-checked against the manifest): a missing file or
+    # a hash mismatch is a ModelError here, a failure, never a skip
+    Detector()
+    HandPipeline()
 
     rec = tmp_path / "grasp03"
     _write_recording(rec, 12)
