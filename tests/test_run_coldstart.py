@@ -3,6 +3,7 @@ compiles in the warm-up children; the first trial starts once the detector runs.
 
 from __future__ import annotations
 
+import functools
 import json
 import time
 
@@ -17,6 +18,12 @@ def test_hand_is_commanded_before_the_detector_path_is_ready(monkeypatch: pytest
     # only compile what an empty cache lacks, and this test's cache is warm)
     monkeypatch.setattr(warmup, "start_background_warmup",
                         lambda sil_camera_width=None: [warmup.ForkedChild("estimator", lambda: time.sleep(3.0))])
+    # start-up is this test's business, not how often a detector misses a small object: the
+    # geometric SIL detector stage (true classes), so the one trial is judged on the grasp
+    # (with [sim] detector_model wired into the session rig, a config file does this)
+    import rt.sim.detector as sim_detector
+
+    monkeypatch.setattr(sim_detector, "SimDetector", functools.partial(sim_detector.SimDetector, model="geometric"))
     code = main(["run", "--sim", "--trials", "1", "--seed", "7", "--report", str(tmp_path), "--no-progress",
                  "--no-plots"])
     assert code == 0
