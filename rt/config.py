@@ -172,8 +172,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "head_turn_gain": Key(NUM, 0.35, "fraction of the way the head's gaze turns from its rest point toward the intended object", _range(0.0, 1.0)),
         "depth_noise_k": Key(NUM, 0.005, "D455 depth noise sigma = k * z^2 (1/m); 0.005 = 2 % at 4 m", _range(0.0, 0.1)),
         "frame_drop_p": Key(NUM, 0.01, "probability that the sim camera drops a frame", _range(0.0, 0.5)),
-        "detector_miss_p": Key(NUM, 0.03, "SIL detector stage: probability of missing an object per call", _range(0.0, 1.0)),
+        "detector_model": Key(str, "calibrated", "SIL detector stage: calibrated (as the shipped detector treats real objects: occlusion, score-dependent misses, class confusion; rt/sim/detector_calibration.json) | geometric (true classes, projected boxes, no occlusion)", _choice("calibrated", "geometric")),
+        "detector_miss_p": Key(NUM, 0.03, "SIL detector stage: extra probability of missing an object per call, independent of the calibrated misses", _range(0.0, 1.0)),
         "detector_edge_sigma_px": Key(NUM, 2.0, "SIL detector stage: box edge noise (px, 1 sigma)", _range(0.0, 50.0)),
+        "detector_min_visible": Key(NUM, 0.15, "SIL detector stage: an object whose visible fraction (not occluded, inside the image) is below this is not reported", _range(0.0, 1.0)),
         "hold_s": Key(NUM, 1.5, "how long the simulated user holds still at the grasp point (s)", _range(0.0, 30.0)),
         "min_hold_force_n": Key(NUM, 1.0, "grasp success: every required DOF pushes at least this (N)", _range(0.0, 20.0)),
         "emg_trigger_delay_s": Key(NUM, 0.3, "Static-MC: the simulated user's myoelectric close trigger comes this long after "

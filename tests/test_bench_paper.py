@@ -28,7 +28,8 @@ def test_the_plan_covers_every_condition_in_fixed_units_whatever_the_jobs():
 
 
 def _trial(intended, decided, success=True, r2=0.9, shadow=None, outcome="grasp_done"):
-    return {"intended": intended, "decided": decided, "success": success, "outcome": outcome, "r2": r2,
+    return {"intended": intended, "decided": decided, "intent_correct": decided == intended, "success": success,
+            "outcome": outcome, "r2": r2,
             "rmse_deg": 3.0, "duration_s": 3.0, "decision_doc": 0.5, "grasp_after_reach_s": 0.2,
             "shadows": shadow or {}}
 
@@ -36,7 +37,8 @@ def _trial(intended, decided, success=True, r2=0.9, shadow=None, outcome="grasp_
 def test_aggregation_does_not_depend_on_the_order_results_come_back():
     results = []
     for i, s in enumerate(SPACINGS):
-        sh = {"head-vmc": {"decided": "cup", "decision_doc": 0.9}, "hand-vmc": {"decided": None, "decision_doc": None}}
+        sh = {"head-vmc": {"decided": "cup", "correct": True, "decision_doc": 0.9},
+              "hand-vmc": {"decided": None, "correct": False, "decision_doc": None}}
         results.append({"index": i, "condition": f"intent {s}",
                         "trials": [_trial("cup", "cup", shadow=sh), _trial("cup", "bowl", success=False, shadow=sh)]})
     results.append({"index": 9, "condition": "grasp sggm single", "trials": [_trial("fork", "fork")]})

@@ -75,6 +75,13 @@ def _grasp_ok_at(rig, force_n: float) -> bool:
     return bool(ok)
 
 
+def _closes_1s_after_arrival(rig) -> bool:
+    """Static-MC: whether the simulated user's close trigger has come 1 s after the wrist arrived."""
+    rig.camera.open()
+    rig.new_scene(0)
+    return rig.user_input(rig.reach_end_ns() + 1_000_000_000).close
+
+
 SIM_ROWS: list[tuple[str, Any, Callable[[Any], Any], Callable[[Any, Any], bool]]] = [
     ("trials", 7, lambda rig: rig.default_trials, lambda new, old: new == 7),
     ("seed", 11, lambda rig: rig.world.new_trial(0, 0.0).intended_class + str(rig.world.seed),
@@ -89,6 +96,10 @@ SIM_ROWS: list[tuple[str, Any, Callable[[Any], Any], Callable[[Any, Any], bool]]
     ("detector_edge_sigma_px", 20.0, _box_error_px, lambda new, old: new > 4 * old),
     ("hold_s", 4.0, lambda rig: rig.world.new_trial(0, 0.0).end_s, lambda new, old: math.isclose(new - old, 2.5, abs_tol=1e-6)),
     ("min_hold_force_n", 8.0, lambda rig: _grasp_ok_at(rig, 5.0), lambda new, old: old and not new),
+    ("detector_model", "geometric", lambda rig: rig.sim_detector.description,
+     lambda new, old: "(geometric)" in new and "(geometric)" not in old),
+    ("detector_min_visible", 0.9, lambda rig: rig.sim_detector.min_visible, lambda new, old: new == 0.9 != old),
+    ("emg_trigger_delay_s", 2.0, _closes_1s_after_arrival, lambda new, old: old and not new),
 ]
 
 

@@ -17,8 +17,12 @@ def test_hand_is_commanded_before_the_detector_path_is_ready(monkeypatch: pytest
     # only compile what an empty cache lacks, and this test's cache is warm)
     monkeypatch.setattr(warmup, "start_background_warmup",
                         lambda sil_camera_width=None: [warmup.ForkedChild("estimator", lambda: time.sleep(3.0))])
-    code = main(["run", "--sim", "--trials", "1", "--seed", "7", "--report", str(tmp_path), "--no-progress",
-                 "--no-plots"])
+    # start-up is this test's business, not how often a detector misses a small object: the
+    # geometric SIL detector stage (true classes), so the one trial is judged on the grasp
+    cfg = tmp_path / "geometric.toml"
+    cfg.write_text('[sim]\ndetector_model = "geometric"\n')
+    code = main(["run", "--sim", "--trials", "1", "--seed", "7", "--config", str(cfg), "--report", str(tmp_path),
+                 "--no-progress", "--no-plots"])
     assert code == 0
     r = json.loads((tmp_path / "report.json").read_text())
     st = r["startup"]

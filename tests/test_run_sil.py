@@ -18,7 +18,12 @@ CLASSES = {"apple", "bottle", "bowl", "carrot", "cup", "fork", "mouse", "pitcher
 @pytest.fixture(scope="module")
 def sil_report(tmp_path_factory):
     out = tmp_path_factory.mktemp("sil")
-    code = main(["run", "--sim", "--fast", "--trials", "3", "--seed", "3", "--report", str(out), "--no-progress"])
+    # the pipeline end to end on the geometric SIL detector stage (true classes, boxes of the
+    # rendered objects): the calibrated stage's misses of small objects are its own test's subject
+    cfg = out / "geometric.toml"
+    cfg.write_text('[sim]\ndetector_model = "geometric"\n')
+    code = main(["run", "--sim", "--fast", "--trials", "3", "--seed", "3", "--config", str(cfg), "--report", str(out),
+                 "--no-progress"])
     assert code == 0
     return out, json.loads((out / "report.json").read_text())
 

@@ -156,17 +156,20 @@ def grasp_summary(trials: list[dict[str, Any]]) -> dict[str, Any]:
 
 
 def intent_summary(trials: list[dict[str, Any]], method: str, default_method: str) -> dict[str, Any]:
-    decided, docs = [], []
+    correct, docs, decided = [], [], 0
     for t in trials:
         if method == default_method:
-            d, doc = t["decided"], t["decision_doc"]
+            d, ok, doc = t["decided"], bool(t["intent_correct"]), t["decision_doc"]
         else:
-            d, doc = t["shadows"][method]["decided"], t["shadows"][method]["decision_doc"]
-        decided.append(d == t["intended"])
-        if doc is not None and d is not None:
-            docs.append(doc)
-    return {"trials": len(trials), "accuracy": None if not trials else round(sum(decided) / len(trials), 4),
-            "decision_doc_mean": _mean(docs), "decided": sum(d is not None for d in decided)}
+            sh = t["shadows"][method]
+            d, ok, doc = sh["decided"], sh["correct"], sh["decision_doc"]
+        correct.append(ok)  # by identity: the committed object is the intended one
+        if d is not None:
+            decided += 1
+            if doc is not None:
+                docs.append(doc)
+    return {"trials": len(trials), "accuracy": None if not trials else round(sum(correct) / len(trials), 4),
+            "decision_doc_mean": _mean(docs), "decided": decided}
 
 
 def aggregate(results: list[dict[str, Any]], default_method: str) -> dict[str, Any]:

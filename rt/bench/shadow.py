@@ -15,13 +15,14 @@ from rt.session.listeners import PipelineListener
 
 
 class ShadowIntent(PipelineListener):
-    """Per trial, per method: the class it committed to, when (the commit frame's capture
-    time) and at which DoC along the true wrist path (``rig.decision_doc``)."""
+    """Per trial, per method: the class it committed to, whether that object is the intended
+    one (by identity: ``rig.is_intended``), and at which DoC along the true wrist path
+    (``rig.decision_doc``)."""
 
     def __init__(self, cfg_intent: Any, methods: list[str]) -> None:
         self.methods = list(methods)
         self.estimators = {m: make_estimator(m, cfg_intent) for m in self.methods}
-        self._commit: dict[str, tuple[str, int] | None] = {}
+        self._commit: dict[str, tuple[str | None, int, bool | None] | None] = {}
         self.results: list[dict[str, Any]] = []  # one per finished trial
 
     def _reset(self, objects: list) -> None:
@@ -49,12 +50,14 @@ class ShadowIntent(PipelineListener):
         for m, est in self.estimators.items():
             e = est.update(t, snap.wrist)
             if e.committed is not None and self._commit[m] is None:
-                self._commit[m] = (pipe.ids.class_of(e.committed), snap.frame_time_ns)
+                obj = pipe.ids.get(e.committed)
+                correct = None if obj is None else pipe.rig.is_intended(obj.xyz, snap.frame_time_ns)
+                self._commit[m] = (pipe.ids.class_of(e.committed), snap.frame_time_ns, correct)
 
     def on_trial_end(self, pipe: Any, record: Any) -> None:
         out: dict[str, Any] = {}
         for m in self.methods:
             c = self._commit[m]
-            out[m] = {"decided": None if c is None else c[0],
+            out[m] = {"decided": None if c is None else c[0], "correct": False if c is None else bool(c[2]),
                       "decision_doc": None if c is None else pipe.rig.decision_doc(c[1])}
         self.results.append(out)

@@ -165,9 +165,15 @@ class Rig(ArrivalSchedule, ABC):
         return None
 
     @abstractmethod
-    def judge_grasp(self, decided: str | None, feedback: Any) -> GraspVerdict | None:
-        """Judge the grasp the controller just finished (``feedback``: the latest
-        ``HandFeedback``); None: cannot judge now without waiting (retry next frame)."""
+    def judge_grasp(self, record: Any, feedback: Any) -> GraspVerdict | None:
+        """Judge the grasp the controller just finished (``record``: the trial's
+        ``TrialRecord``, ``feedback``: the latest ``HandFeedback``); None: cannot judge now
+        without waiting (retry next frame)."""
+
+    def is_intended(self, xyz: Any, frame_ns: int) -> bool | None:
+        """Whether the object estimated at ``xyz`` (camera frame of the frame captured at
+        ``frame_ns``) is the one the user reaches for; None: no ground truth."""
+        return None
 
     def decision_doc(self, commit_frame_ns: int | None) -> float | None:
         """DoC (0..1) of the intended object at the commit (ground truth only)."""

@@ -143,7 +143,8 @@ class HardwareRig(Rig):
         return now + period_ns
 
     # ---------------------------------------------------------------- trials
-    def judge_grasp(self, decided: str | None, feedback: Any) -> GraspVerdict | None:
+    def judge_grasp(self, record: Any, feedback: Any) -> GraspVerdict | None:
+        decided = record.decided
         if decided is None:
             return GraspVerdict(None, "")
         from rt.sim.contact import grasp_success_forces

@@ -36,11 +36,13 @@ SIL_NOTES = [
     "SIL session: the camera is SIMULATED (rt.sim: ray-cast D455 model of a table scene with the paper's objects)",
     "the hand is the EMULATED RH56 (firmware_bridge.emulator) on a real pty, driven through the same "
     "InspireHand bridge code a real hand uses; finger contact comes from the SIL world",
-    "the object detector stage is SIMULATED: boxes of the rendered objects with noise and misses "
-    "(the ONNX detector cannot recognise rendered primitives); point clouds, k-means, sizes, marker "
-    "tracking, MTR-GIE, library lookup and grasp control run on the rendered frames",
-    "the user's arm is SIMULATED: minimum-jerk reaches to the intended object (drawn at random)",
+    "point clouds, k-means, sizes, marker tracking, intent, library lookup and grasp control run on the "
+    "rendered frames",
+    "the user's arm is SIMULATED: reaches to the intended object (drawn at random; docs/sim.md, reach model)",
 ]
+
+
+IDENTITY_M = 0.10  # an estimate this close to a world object's centre is that object
 
 
 class AheadClock:
@@ -137,7 +139,7 @@ class SilRig(Rig):
         return RigInfo(kind="sil", camera="SIMULATED D455 (rt.sim ray-cast world)", detector=self.sim_detector.description,
                        hand=self.link.description if self.link is not None else "EMULATED RH56",
                        simulated_camera=True, simulated_detector=True, emulated_hand=True, ground_truth=True,
-                       notes=list(SIL_NOTES))
+                       notes=[*SIL_NOTES, self.sim_detector.description])
 
     def selftest_checks(self) -> list[tuple[str, Callable[[], str]]]:
         from rt.runtime.selftest import check_hand
@@ -215,7 +217,7 @@ class SilRig(Rig):
         return TrialScene(index=index, intended=spec.intended_class, layout=spec.layout, spacing_m=spec.spacing_m,
                           objects=[{"id": o.id, "class": o.class_name} for o in spec.objects])
 
-    def judge_grasp(self, decided: str | None, feedback: Any) -> GraspVerdict | None:
+    def judge_grasp(self, record: Any, feedback: Any) -> GraspVerdict | None:
         # never wait for the SIL camera inside a stage: while it renders (it holds the lock)
         # the judgement moves to the next frame
         if not self.lock.acquire(blocking=False):
@@ -224,10 +226,23 @@ class SilRig(Rig):
             ok, why = self.world.grasp_success(feedback.forces_n, feedback.angles_rad, t=self.world_time_s())
         finally:
             self.lock.release()
-        intended = self.spec.intended_class if self.spec is not None else None
-        if decided != intended:
-            return GraspVerdict(False, f"wrong object decided ({decided} != {intended}); {why}")
+        if not record.intent_correct:  # the committed object is not the one the user reaches for
+            return GraspVerdict(False, f"wrong object decided ({record.decided}, not the intended "
+                                f"{record.intended}); {why}")
         return GraspVerdict(bool(ok), why)
+
+    def is_intended(self, xyz: Any, frame_ns: int) -> bool | None:
+        """By identity, not class (a detector may name the right object wrongly): the world
+        object nearest to ``xyz`` at the frame's time, within ``IDENTITY_M``, is the intended one."""
+        spec = self.spec
+        if spec is None:
+            return None
+        with self.lock:
+            objs = self.world.objects_in_camera((frame_ns - self.camera.t0_ns) * 1e-9)
+        p = np.asarray(xyz, dtype=float)
+        d = [float(np.linalg.norm(np.asarray(o.xyz) - p)) for o in objs]
+        i = int(np.argmin(d))
+        return bool(objs[i].id == spec.intended_id and d[i] <= IDENTITY_M)
 
     def decision_doc(self, commit_frame_ns: int | None) -> float | None:
         """DoC (0..1) of the commit: (D_start - D_commit) / (D_start - D_end) of the world's

@@ -68,7 +68,8 @@ class TrialLog:
             self._successes += bool(success)
         if record.get("intended") is not None:
             self._decided += 1
-            self._decided_right += record.get("decided") == record.get("intended")
+            correct = record.get("intent_correct")  # by identity where the rig knows it
+            self._decided_right += correct if correct is not None else record.get("decided") == record.get("intended")
         r2 = record.get("r2")
         if r2 is not None and math.isfinite(r2):
             self._r2.append(float(r2))

@@ -34,6 +34,9 @@ class TrialRecord:
     object: str | None = None  # intended object's class (SIL) / committed class (real)
     intended: str | None = None
     decided: str | None = None
+    # the committed object is the one the user reaches for, by identity (SIL ground truth;
+    # null without it): a detector may give the right object a wrong class name
+    intent_correct: bool | None = None
     success: bool | None = None
     success_reason: str = ""
     outcome: str = "running"  # grasp_done | timeout | safe_stop | hand_fault | bus_fault | stopped | no_objects
@@ -83,6 +86,9 @@ class ObjectIds:
 
     def reset(self) -> None:
         self._known = {}
+
+    def get(self, oid: str | None) -> SceneObject | None:
+        return None if oid is None else self._known.get(oid)
 
     def class_of(self, oid: str | None) -> str | None:
         if oid is None:
@@ -273,6 +279,8 @@ class TrialFlow:
         if ev.kind == "state" and ev.detail.get("new") == "GRASPING":
             target = ev.detail.get("target")
             tr.decided = p.ids.class_of(target)
+            obj = p.ids.get(target)
+            tr.intent_correct = None if obj is None else p.rig.is_intended(obj.xyz, p.frame_ns)
             self._commit_frame_t = p.frame_time_s()
             self._commit_frame_ns = p.frame_ns
             if self.scene is None and tr.object is None:
@@ -290,7 +298,7 @@ class TrialFlow:
         p = self.p
         self._grasp_pending = False
         tr.locked_dofs = [int(j) for j in np.flatnonzero(p.controller.locked)]
-        verdict = p.rig.judge_grasp(tr.decided, p.fb)
+        verdict = p.rig.judge_grasp(tr, p.fb)
         if verdict is None:  # the rig cannot judge without waiting: next frame
             self._grasp_pending = True
             return
