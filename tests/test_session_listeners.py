@@ -57,7 +57,8 @@ class Broken(PipelineListener):
 
 
 def _session(listeners):
-    s = Session(load_config(None), RunOptions(sim=True, fast=True, trials=1, seed=3, progress=False),
+    cfg = load_config(None, overrides={"sim": {"detector_model": "geometric"}})  # every object detected
+    s = Session(cfg, RunOptions(sim=True, fast=True, trials=1, seed=3, progress=False),
                 listeners=listeners)
     return s, s.run()
 
