@@ -40,7 +40,7 @@ def test_save_load_round_trip(tmp_path, small_lib):
     p = tmp_path / "lib.json"
     small_lib.save(p)
     doc = json.loads(p.read_text())
-    assert doc["format"] == "prosthand-gesture-library" and doc["version"] == 1
+    assert doc["format"] == "prosthand-gesture-library" and doc["version"] == 2
     e0 = doc["entries"][0]
     assert len(e0["coefficients_deg"]) == 6 and all(len(r) == 5 for r in e0["coefficients_deg"])
     assert e0["provenance"]["synthetic"] is True and len(e0["provenance"]["demos"][0]["sha256"]) == 0
@@ -58,7 +58,7 @@ def test_save_load_round_trip(tmp_path, small_lib):
     "mutate, expected",
     [
         (lambda d: d.__setitem__("format", "something-else"), "format: expected 'prosthand-gesture-library'"),
-        (lambda d: d.__setitem__("version", 7), "version: expected 1"),
+        (lambda d: d.__setitem__("version", 7), "version: expected one of [1, 2], got 7"),
         (lambda d: d.__setitem__("entries", {}), "entries: expected a list"),
         (lambda d: d["entries"][1].__setitem__("coefficients_deg", [[1, 2, 3, 4]] * 6), "entries[1].coefficients_deg: expected 6 lists of 5 numbers"),
         (lambda d: d["entries"][0].__setitem__("size_m", [0.1, 0.1]), "entries[0].size_m: expected 3 positive numbers"),

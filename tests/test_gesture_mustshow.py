@@ -41,7 +41,7 @@ def test_shipped_library_is_what_the_tool_builds(tmp_path, monkeypatch):
     monkeypatch.setenv("SOURCE_DATE_EPOCH", "0")
     paths = write_demos(tmp_path / "demos", per_object=3, seed=0, noise_deg=1.0)
     out = tmp_path / "lib.json"
-    argv = ["library", "build", "--out", str(out)]
+    argv = ["library", "build", "--method", "paper", "--out", str(out)]  # as tools/synth_demos.py builds it
     for p in paths:
         argv += ["--demo", str(p)]
     assert main(argv) == 0

@@ -37,7 +37,8 @@ Usage::
     python tools/synth_demos.py --default-library rt/gesture/data/default_library.json
 
 The second form writes 3 demonstrations per object to a temporary folder and runs
-``prosthand library build`` on them (the same code path as any user library).
+``prosthand library build --method paper`` on them (the same code path as any user library;
+the paper's SG-GM fit, so the shipped library reproduces the paper's method).
 """
 
 from __future__ import annotations
@@ -199,7 +200,8 @@ def main(argv: list[str] | None = None) -> int:
         paths = write_demos(out_dir, args.per_object, args.seed, args.noise_deg)
         print(f"wrote {len(paths)} demonstrations to {out_dir}")
         if args.default_library:
-            argv2 = ["library", "build", "--out", str(args.default_library), "--force"]
+            # the paper's method: the shipped library is the paper's SG-GM fit of the synthetic demos
+            argv2 = ["library", "build", "--method", "paper", "--out", str(args.default_library), "--force"]
             for p in paths:
                 argv2 += ["--demo", str(p)]
             return cli_main(argv2)

@@ -4,35 +4,51 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from rt.errors import InputError
-from rt.gesture.build import build_entries, score_demonstration
-from rt.gesture.demo_io import load_demonstration
+from rt.gesture.build import DEFAULT_METHOD, METHODS, build_entries, score_demonstration
+from rt.gesture.demo_io import load_class_list, load_demonstration
+from rt.gesture.grab import demo_files, load_grab_folder
 from rt.gesture.library import GestureLibrary, LibraryEntry, default_library_path
+from rt.gesture.pooling import ALIGNS, DEFAULT_POOL, PoolRules
 from rt.gesture.sggm import DOF_NAMES
 
 BUILD_DOC = """\
-Fit SG-GM gesture functions (4th-order polynomials F_j(D), paper eq. 3) to demonstration
-files (JSONL, docs/gesture-library.md) and write a gesture library JSON. Demonstrations of
-the same class with sizes within 15 % are pooled into one entry (--separate: one entry
-each); demonstrations of the other hand than --hand are mirrored. --recording DIR
-turns an RGB-D folder recording into a demonstration first (hand pipeline + object
-detector, rules in docs/gesture-library.md). The library is written
-atomically; an existing OUT is refused unless --append (its entries are kept and the new
-ones added) or --force (replaced). With --json prints {"out": path, "kept": n,
-"entries": [{"class", "size_m", "hand", "demos", "frames", "frames_rejected",
-"fit_r2" [6], "fit_rmse_deg" [6], "d_range_m"}]}."""
+Build a gesture library JSON from demonstration files (JSONL, docs/gesture-library.md).
+Demonstrations of the same class with sizes within 15 % make one entry (--separate: one
+entry each); demonstrations of the other hand than --hand are mirrored. --method pooled
+(default): per-demonstration curves aligned in DoC, a demonstration that disagrees with
+the rest rejected, the mean shrunk toward the build's other entries (a prior, when the
+build has >= 3 other entries), F(D) a 4th-order polynomial of D, and the spread of the
+demonstrations stored per DOF. --method paper: the paper's least-squares 4th-order fit
+F_j(D) (eq. 3) to the segment frames (pooled frames when several). --demo-dir DIR takes
+every *.jsonl in DIR; --grab DIR a GRAB-format folder (demos/*.jsonl with joints/*.npy:
+wrist and angles recomputed from the 21 joints by the project's alpha_from_keypoints).
+--recording DIR turns an RGB-D folder recording into a demonstration first (hand
+pipeline + object detector). --classes FILE (one class per line) refuses a
+demonstration of a class not in it. The library is written atomically; an existing OUT
+is refused unless --append (its entries are kept and the new ones added) or --force
+(replaced). With --json prints {"out": path, "kept": n, "entries": [{"class", "size_m",
+"hand", "method", "demos", "demos_used", "rejected": [{"file", "reason"}], "frames",
+"frames_rejected", "fit_r2" [6], "fit_rmse_deg" [6], "spread_rms_deg" [6] or null,
+"d_range_m"}]}."""
 
 SHOW_DOC = """\
-Print the entries of a gesture library (LIB omitted: the shipped default library). With
---json prints {"source", "format", "version", "entries": [{"index", "class", "size_m",
-"hand", "d_range_m", "d_start_m", "d_end_m", "coefficients_deg" [6][5] (ascending powers
-of D in metres, degrees), "fit", "provenance", "cloud_points"}]}. --plot OUT.png draws
-F_j against the degree of completion DoC (eq. 16) per DOF for every entry."""
+Print the entries of a gesture library (LIB omitted: the shipped default library): class,
+hand, size, D range, fit, method, demonstrations used, and the stored spread (per DOF,
+RMS over D of the expected deviation of a new demonstration from F; "-" when the entry
+has none: paper method or version 1 file). With --json prints {"source", "format",
+"version", "entries": [{"index", "class", "size_m", "hand", "d_range_m", "d_start_m",
+"d_end_m", "coefficients_deg" [6][5] (ascending powers of D in metres, degrees),
+"spread" ({"d_m", "sd_deg", "takes", "source"} or absent), "spread_rms_deg" [6] or null,
+"fit", "provenance", "cloud_points"}]}. --plot OUT.png draws F_j against the degree of
+completion DoC (eq. 16) per DOF for every entry, with the spread as a band."""
 
 EVAL_DOC = """\
 Score a library's gesture function against a demonstration's angles: the entry is looked
@@ -43,7 +59,49 @@ demonstration's angles: standard R^2 and RMSE per DOF and their means (paper eq.
 corrected). With --json prints {"class", "r2", "rmse_deg", "per_dof": [{"dof", "r2",
 "rmse_deg"} x6], "entry_class", "default_used", "frames", "frames_rejected",
 "segment": {"start_s", "end_s", "duration_s", "d_start_m", "d_end_m"}, "fitness",
-"warning"}."""
+"warning"}.
+
+--loso (no LIB): leave-one-sequence-out over the given demonstrations (--demo, --demo-dir,
+--grab): for every class with >= 2 sequences each sequence is held out, libraries are
+built from all the other demonstrations, and the held-out one is scored as above (RMSE,
+mean over the DOFs) for: mean_pose (the class's mean angles held constant), single_paper
+(paper fit to one other sequence, averaged over them), pooled_paper (paper fit to all
+other sequences), single (pooled method from one sequence), pooled (pooled method).
+With --json prints {"methods", "objects": [{"class", "sequences", "rmse_deg": {method:
+deg or null}, "failed": {method: n}, "spread": {"sd_rms_deg", "z_rms", "within_1sd"}}],
+"median_rmse_deg": {method}, "mean_rmse_deg": {method}, "builds": {method: {"total",
+"failed"}}, "skipped": [classes with one sequence], "spread": {"median_z_rms",
+"median_within_1sd", "median_sd_rms_deg"}}. Progress goes to stderr (--quiet: none)."""
+
+
+def _add_sources(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--demo", action="append", default=[], metavar="FILE", help="demonstration JSONL (repeatable)")
+    p.add_argument("--demo-dir", action="append", default=[], metavar="DIR",
+                   help="every *.jsonl demonstration in DIR, sorted by name (repeatable)")
+    p.add_argument("--grab", action="append", default=[], metavar="DIR",
+                   help="GRAB-format folder: demos/*.jsonl with joints/*.npy, angles recomputed from the joints (repeatable)")
+    p.add_argument("--classes", metavar="FILE", help="known class names, one per line: other classes are an error")
+
+
+def _add_pool_rules(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--align", choices=ALIGNS, default=DEFAULT_POOL.align,
+                   help="pooled method: phase alignment of the demonstrations (doc: DoC per demonstration; distance: none)")
+    p.add_argument("--reject-factor", type=float, default=DEFAULT_POOL.reject_factor, metavar="X",
+                   help="pooled method: reject a demonstration farther than X times the median from the others' mean "
+                        "(needs >= 3; 0 = keep all)")
+    p.add_argument("--prior-k", type=float, nargs=2, default=(DEFAULT_POOL.prior_k_start, DEFAULT_POOL.prior_k_hold),
+                   metavar=("START", "HOLD"),
+                   help="pooled method: prior pseudo-demonstrations at DoC 0 and DoC 1 (0 0 = no prior)")
+
+
+def _pool_rules(args: argparse.Namespace) -> PoolRules:
+    reject = None if not args.reject_factor else float(args.reject_factor)
+    if reject is not None and reject <= 1.0:
+        raise InputError(f"--reject-factor: expected 0 (off) or a number > 1, got {args.reject_factor}")
+    k0, k1 = (float(v) for v in args.prior_k)
+    if k0 < 0 or k1 < 0:
+        raise InputError(f"--prior-k: expected two numbers >= 0, got {k0} {k1}")
+    return replace(DEFAULT_POOL, align=args.align, reject_factor=reject, prior_k_start=k0, prior_k_hold=k1)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -51,7 +109,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     lsub = p.add_subparsers(dest="library_command", metavar="ACTION", required=True)
 
     b = lsub.add_parser("build", help="fit demonstrations into a gesture library", description=BUILD_DOC)
-    b.add_argument("--demo", action="append", default=[], metavar="FILE", help="demonstration JSONL (repeatable)")
+    _add_sources(b)
     b.add_argument(
         "--recording", action="append", default=[], metavar="DIR",
         help="RGB-D folder recording of a human grasp, run through the hand pipeline and detector (repeatable)",
@@ -64,6 +122,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     b.add_argument("--force", action="store_true", help="replace an existing OUT")
     b.add_argument("--hand", choices=("right", "left"), default="right", help="prosthesis side the entries are for")
     b.add_argument("--separate", action="store_true", help="one entry per demonstration (no pooling)")
+    b.add_argument("--method", choices=METHODS, default=DEFAULT_METHOD,
+                   help="pooled (default: aligned robust mean + spread) or paper (least-squares 4th-order F(D))")
+    _add_pool_rules(b)
     b.add_argument("--json", action="store_true", help="print the summary as JSON")
     b.set_defaults(func=_build)
 
@@ -73,13 +134,32 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--plot", metavar="OUT.png", help="write a PNG of F_j against DoC per DOF")
     s.set_defaults(func=_show)
 
-    e = lsub.add_parser("eval", help="score a library's F against a demonstration (R^2, RMSE)", description=EVAL_DOC)
+    e = lsub.add_parser("eval", help="score a library's F against a demonstration (R^2, RMSE), or LOSO over demonstrations",
+                        description=EVAL_DOC)
     e.add_argument("library", nargs="?", metavar="LIB.json", help="library file (default: the shipped library)")
-    e.add_argument("--demo", required=True, metavar="FILE", help="demonstration JSONL")
+    _add_sources(e)
+    e.add_argument("--loso", action="store_true", help="leave-one-sequence-out over the given demonstrations (no LIB)")
+    _add_pool_rules(e)
     e.add_argument("--no-reject", action="store_true", help="score every frame of the segment (no Hampel rejection)")
+    e.add_argument("--quiet", action="store_true", help="no progress on stderr (--loso)")
     e.add_argument("--json", action="store_true", help="print the result as JSON")
     e.add_argument("--plot", metavar="OUT.png", help="write a PNG of the demonstration's angles and F against DoC")
     e.set_defaults(func=_eval)
+
+
+def _load_sources(args: argparse.Namespace) -> list[Any]:
+    """Demonstrations of --demo, --demo-dir and --grab, in that order."""
+    classes = load_class_list(args.classes) if args.classes else None
+    files = [Path(f) for f in args.demo]
+    for folder in args.demo_dir:
+        files += demo_files(folder)
+    demos = [load_demonstration(f, classes) for f in files]
+    for folder in args.grab:
+        for d in load_grab_folder(folder):
+            if classes is not None:
+                load_demonstration(d.extra["demo_file"], classes)  # the same class check, naming the JSONL
+            demos.append(d)
+    return demos
 
 
 def _lib_path(arg: str | None) -> Path:
@@ -91,10 +171,11 @@ def _lib_path(arg: str | None) -> Path:
 
 def _build(args: argparse.Namespace) -> int:
     out = Path(args.out)
-    if not args.demo and not args.recording:
-        raise InputError("library build: give at least one --demo FILE or --recording DIR")
+    if not (args.demo or args.demo_dir or args.grab or args.recording):
+        raise InputError("library build: give at least one --demo FILE, --demo-dir DIR, --grab DIR or --recording DIR")
     if args.append and args.force:
         raise InputError("library build: --append and --force exclude each other")
+    pool = _pool_rules(args)
     kept: list[LibraryEntry] = []
     if out.exists():
         if args.append:
@@ -103,42 +184,51 @@ def _build(args: argparse.Namespace) -> int:
             raise InputError(f"{out}: exists; use --append to add entries or --force to replace it")
     elif args.append:
         raise InputError(f"{out}: --append given but the library does not exist")
-    demos = [load_demonstration(p) for p in args.demo]
+    demos = _load_sources(args)
     demos += _recordings(args)
-    new = build_entries(demos, target_hand=args.hand, separate=args.separate)
+    new = build_entries(demos, target_hand=args.hand, separate=args.separate, method=args.method, pool=pool)
     lib = GestureLibrary(kept + new)
     lib.save(out)
-    summary = {
-        "out": str(out),
-        "kept": len(kept),
-        "entries": [
-            {
-                "class": e.class_name,
-                "size_m": [float(v) for v in e.size_m],
-                "hand": e.hand,
-                "demos": len(e.provenance.get("demos", [])),
-                "frames": e.fit.get("frames"),
-                "frames_rejected": e.fit.get("frames_rejected"),
-                "fit_r2": e.fit.get("r2"),
-                "fit_rmse_deg": e.fit.get("rmse_deg"),
-                "d_range_m": [e.function.d_min, e.function.d_max],
-            }
-            for e in new
-        ],
-    }
+    summary = {"out": str(out), "kept": len(kept), "entries": [_build_summary(e) for e in new]}
     if args.json:
         print(json.dumps(summary))
     else:
         for e in summary["entries"]:
             r2 = float(np.mean(e["fit_r2"]))
             rm = float(np.mean(e["fit_rmse_deg"]))
+            spread = "" if e["spread_rms_deg"] is None else f" spread={np.mean(e['spread_rms_deg']):.1f} deg"
             print(
-                f"{e['class']:<12} {e['hand']:<5} demos={e['demos']} frames={e['frames']} "
-                f"rejected={e['frames_rejected']} D=[{e['d_range_m'][0]:.3f}, {e['d_range_m'][1]:.3f}] m "
-                f"fit R2={r2:.4f} RMSE={rm:.2f} deg"
+                f"{e['class']:<14} {e['hand']:<5} {e['method']:<6} demos={e['demos_used']}/{e['demos']} "
+                f"frames={e['frames']} rejected={e['frames_rejected']} D=[{e['d_range_m'][0]:.3f}, "
+                f"{e['d_range_m'][1]:.3f}] m fit R2={r2:.4f} RMSE={rm:.2f} deg{spread}"
             )
+            for r in e["rejected"]:
+                print(f"  rejected {r['file']}: {r['reason']}")
         print(f"wrote {out} ({len(lib.entries)} entries, {len(kept)} kept)")
     return 0
+
+
+def _build_summary(e: LibraryEntry) -> dict[str, Any]:
+    demos = e.provenance.get("demos", [])
+    return {
+        "class": e.class_name,
+        "size_m": [float(v) for v in e.size_m],
+        "hand": e.hand,
+        "method": e.fit.get("method", "paper"),
+        "demos": len(demos),
+        "demos_used": sum(1 for d in demos if d.get("used", True)),
+        "rejected": [{"file": d["file"], "reason": d["rejected"]} for d in demos if "rejected" in d],
+        "frames": e.fit.get("frames"),
+        "frames_rejected": e.fit.get("frames_rejected"),
+        "fit_r2": e.fit.get("r2"),
+        "fit_rmse_deg": e.fit.get("rmse_deg"),
+        "spread_rms_deg": _spread_rms(e),
+        "d_range_m": [e.function.d_min, e.function.d_max],
+    }
+
+
+def _spread_rms(e: LibraryEntry) -> list[float] | None:
+    return None if e.spread is None else [round(float(v), 3) for v in np.degrees(e.spread.rms_rad())]
 
 
 def _recordings(args: argparse.Namespace) -> list[Any]:
@@ -170,7 +260,8 @@ def _recordings(args: argparse.Namespace) -> list[Any]:
 def _entry_json(i: int, e: LibraryEntry) -> dict[str, Any]:
     d = e.to_json()
     d.pop("cloud_m", None)
-    return {"index": i, **d, "cloud_points": 0 if e.cloud_m is None else int(e.cloud_m.shape[0])}
+    return {"index": i, **d, "spread_rms_deg": _spread_rms(e),
+            "cloud_points": 0 if e.cloud_m is None else int(e.cloud_m.shape[0])}
 
 
 def _show(args: argparse.Namespace) -> int:
@@ -182,22 +273,32 @@ def _show(args: argparse.Namespace) -> int:
                 {
                     "source": str(path),
                     "format": "prosthand-gesture-library",
-                    "version": 1,
+                    "version": lib.version,
                     "entries": [_entry_json(i, e) for i, e in enumerate(lib.entries)],
                 }
             )
         )
     else:
-        print(f"{path}: {len(lib.entries)} entries")
+        print(f"{path}: {len(lib.entries)} entries (format version {lib.version})")
         for i, e in enumerate(lib.entries):
             size = " x ".join(f"{v:.3f}" for v in e.size_m)
             synth = " SYNTHETIC" if e.provenance.get("synthetic") else ""
             r2 = e.fit.get("r2")
             fit = f" fit R2={np.mean(r2):.4f}" if r2 else ""
+            demos = e.provenance.get("demos", [])
+            used = sum(1 for d in demos if d.get("used", True))
+            method = e.fit.get("method", "paper")
             print(
                 f"[{i}] {e.class_name:<12} {e.hand:<5} size {size} m  D=[{e.function.d_min:.3f}, "
-                f"{e.function.d_max:.3f}] m{fit}{synth}"
+                f"{e.function.d_max:.3f}] m{fit} {method} demos={used}/{len(demos)}{synth}"
             )
+            rms = _spread_rms(e)
+            if rms is None:
+                print("    spread (deg): -")
+            else:
+                assert e.spread is not None
+                cells = " ".join(f"{n}={v:.1f}" for n, v in zip(DOF_NAMES, rms, strict=True))
+                print(f"    spread (deg, RMS over D; {e.spread.takes} demos, {e.spread.source}): {cells}")
     if args.plot:
         plot_library(lib, Path(args.plot))
         if not args.json:
@@ -240,8 +341,11 @@ def plot_library(lib: GestureLibrary, out: Path) -> None:
         doc = np.linspace(0.0, 1.0, 101)
         d = e.d_start - doc * (e.d_start - e.d_end)
         a = np.degrees(e.function.evaluate_many(d))
+        sd = None if e.spread is None else np.degrees(e.spread.many(d))
         for j, ax in enumerate(axes.flat):
-            ax.plot(doc * 100, a[:, j], label=f"{e.class_name} ({e.hand})")
+            (line,) = ax.plot(doc * 100, a[:, j], label=f"{e.class_name} ({e.hand})")
+            if sd is not None:
+                ax.fill_between(doc * 100, a[:, j] - sd[:, j], a[:, j] + sd[:, j], color=line.get_color(), alpha=0.15)
     axes.flat[0].legend(fontsize=7)
     _save(fig, out)
 
@@ -250,8 +354,15 @@ def plot_library(lib: GestureLibrary, out: Path) -> None:
 
 
 def _eval(args: argparse.Namespace) -> int:
+    if args.loso:
+        return _eval_loso(args)
+    if args.demo_dir or args.grab:
+        raise InputError("library eval: --demo-dir and --grab need --loso (without it give one --demo FILE)")
+    if len(args.demo) != 1:
+        raise InputError("library eval: give exactly one --demo FILE (or --loso with demonstrations)")
     lib = GestureLibrary.load(_lib_path(args.library))
-    demo = load_demonstration(args.demo)
+    classes = load_class_list(args.classes) if args.classes else None
+    demo = load_demonstration(args.demo[0], classes)
     result = score_demonstration(lib, demo, reject_outliers=not args.no_reject)
     if args.json:
         print(json.dumps(result))
@@ -264,6 +375,48 @@ def _eval(args: argparse.Namespace) -> int:
             print(f"  {d['dof']:<15} R2 = {d['r2']:.4f}  RMSE = {d['rmse_deg']:.2f} deg")
     if args.plot:
         _plot_eval(lib, demo, result, Path(args.plot))
+    return 0
+
+
+def _eval_loso(args: argparse.Namespace) -> int:
+    from rt.gesture.evaluation import LosoData, loso
+
+    if args.library:
+        raise InputError("library eval --loso: builds its own libraries; give demonstrations, not LIB")
+    if args.plot or args.no_reject:
+        raise InputError("library eval --loso: --plot and --no-reject apply to one --demo only")
+    demos = _load_sources(args)
+    if not demos:
+        raise InputError("library eval --loso: give demonstrations (--demo, --demo-dir or --grab)")
+    data = LosoData(demos)
+    if not any(len(g) >= 2 for g in data.groups):
+        raise InputError("library eval --loso: no class has two or more demonstrations to hold one out")
+
+    def progress(i: int, n: int, name: str) -> None:
+        if not args.quiet:
+            print(f"loso {i + 1}/{n}: {name}", file=sys.stderr, flush=True)
+
+    res = loso(data, _pool_rules(args), progress=progress)
+    if args.json:
+        print(json.dumps(res))
+        return 0
+    methods = res["methods"]
+    print("leave-one-sequence-out RMSE per class (deg, mean over the 6 DOFs)")
+    print(f"{'class':<15} {'seq':>3} " + " ".join(f"{m:>12}" for m in methods))
+
+    def cell(v: float | None) -> str:
+        return f"{'-':>12}" if v is None else f"{v:12.2f}"
+
+    for o in res["objects"]:
+        print(f"{o['class']:<15} {o['sequences']:>3} " + " ".join(cell(o["rmse_deg"][m]) for m in methods))
+    print(f"{'median':<15} {'':>3} " + " ".join(cell(res["median_rmse_deg"][m]) for m in methods))
+    print(f"{'mean':<15} {'':>3} " + " ".join(cell(res["mean_rmse_deg"][m]) for m in methods))
+    failed = {m: b["failed"] for m, b in res["builds"].items() if b["failed"]}
+    print(f"failed builds: {failed or 'none'}; not scored (one sequence): {', '.join(res['skipped']) or '-'}")
+    if "spread" in res:
+        sp = res["spread"]
+        print(f"pooled spread vs held-out: median z_rms {sp['median_z_rms']:.2f} (1 = right), "
+              f"median within 1 sd {sp['median_within_1sd']:.2f}")
     return 0
 
 

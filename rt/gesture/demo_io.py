@@ -14,16 +14,20 @@ are kept in ``Demonstration.extra`` and otherwise ignored. Frame keys: ``t`` (s,
 strictly increasing), ``wrist``, ``object`` (3 numbers or null), ``alpha_deg``
 (6 numbers or null). A frame whose wrist, object or alpha is null (the hand or the
 object was not seen) is dropped and counted in ``frames_dropped``. Blank lines are
-ignored. Every error names the file, the line number and the field.
+ignored. At least ``MIN_FRAMES`` usable frames. With a list of known classes
+(``library build --classes FILE``) a class outside it is an error. Every error names
+the file, the line number and the field (NaN and Infinity are not finite numbers).
 """
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import json
 import math
 import os
 import tempfile
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -99,8 +103,38 @@ def _parse_header(obj: Any, where: str) -> dict[str, Any]:
     return {"class": name.strip(), "size": size, "hand": hand, "cloud": cloud, "extra": extra}
 
 
-def load_demonstration(path: str | os.PathLike[str]) -> Demonstration:
-    """Read a demonstration JSONL file; raise InputError naming file, line and field."""
+def load_class_list(path: str | os.PathLike[str]) -> list[str]:
+    """Class names of a text file, one per line (blank lines and ``#`` comments ignored),
+    e.g. a detector's class file (``models/coco_classes.txt``)."""
+    p = Path(path)
+    try:
+        lines = p.read_text(encoding="utf-8").splitlines()
+    except FileNotFoundError:
+        raise InputError(f"{p}: class list not found") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"{p}: cannot read class list: {exc}") from None
+    names = [ln.split("#", 1)[0].strip() for ln in lines]
+    names = [n for n in names if n]
+    if not names:
+        raise InputError(f"{p}: class list is empty")
+    return names
+
+
+def _check_class(name: str, classes: Sequence[str], where: str) -> None:
+    known = {c.lower(): c for c in classes}
+    if name.lower() in known:
+        return
+    close = difflib.get_close_matches(name.lower(), list(known), n=1)
+    hint = f"; did you mean {known[close[0]]!r}?" if close else ""
+    raise InputError(f"{where}: field 'class': unknown class {name!r} (not one of the {len(known)} known classes{hint})")
+
+
+def load_demonstration(path: str | os.PathLike[str], classes: Sequence[str] | None = None) -> Demonstration:
+    """Read a demonstration JSONL file; raise InputError naming file, line and field.
+
+    ``classes``: the known class names (case-insensitive); a header class outside them is
+    an error. None accepts any non-empty class name.
+    """
     p = Path(path)
     try:
         data = p.read_bytes()
@@ -119,9 +153,11 @@ def load_demonstration(path: str | os.PathLike[str]) -> Demonstration:
     alpha: list[list[float]] = []
     dropped = 0
     last_t = -math.inf
+    last_line = 0
     for lineno, line in enumerate(text.splitlines(), start=1):
         if not line.strip():
             continue
+        last_line = lineno
         where = f"{p}:{lineno}"
         try:
             item = json.loads(line)
@@ -129,6 +165,8 @@ def load_demonstration(path: str | os.PathLike[str]) -> Demonstration:
             raise InputError(f"{where}: invalid JSON ({exc.msg} at column {exc.colno})") from None
         if header is None:
             header = _parse_header(item, where)
+            if classes is not None:
+                _check_class(header["class"], classes, where)
             continue
         if not isinstance(item, dict):
             raise InputError(f"{where}: a frame must be a JSON object, got {_short(item)}")
@@ -154,7 +192,11 @@ def load_demonstration(path: str | os.PathLike[str]) -> Demonstration:
     if header is None:
         raise InputError(f"{p}: empty demonstration file (expected a header line and frames)")
     if len(t) < MIN_FRAMES:
-        raise InputError(f"{p}: only {len(t)} usable frames; a demonstration needs at least {MIN_FRAMES}")
+        dropped_note = f", {dropped} dropped for null fields" if dropped else ""
+        raise InputError(
+            f"{p}:{last_line}: field 't': only {len(t)} usable frames (lines 2-{last_line}{dropped_note}); "
+            f"a demonstration needs at least {MIN_FRAMES}"
+        )
     return Demonstration(
         class_name=header["class"],
         size_m=np.array(header["size"], dtype=np.float64),

@@ -2,16 +2,21 @@
 
 File format (JSON, ``docs/gesture-library.md``)::
 
-    {"format": "prosthand-gesture-library", "version": 1,
+    {"format": "prosthand-gesture-library", "version": 2,
      "dof_names": ["pinky", "ring", "middle", "index", "thumb_bend", "thumb_rotation"],
      "entries": [{"class": "cup", "size_m": [sx, sy, sz], "hand": "right",
                   "coefficients_deg": [[a0, a1, a2, a3, a4] x 6],
                   "d_range_m": [d_min, d_max], "d_start_m": ..., "d_end_m": ...,
+                  "spread": {"d_m": [S numbers], "sd_deg": [[6 numbers] x S],
+                             "takes": n, "source": "takes"},
                   "fit": {...}, "provenance": {...}, "cloud_m": [[x, y, z], ...]}]}
 
 ``coefficients_deg[j][k]`` is the coefficient of D**k (ascending powers) of DOF j,
 with D in **metres** and F in **degrees**; in memory they become radians
-(``GestureFunction.coeffs``).
+(``GestureFunction.coeffs``). ``spread`` (optional, version 2) is the expected RMS
+deviation of a new demonstration from F per DOF, sampled at increasing D and
+interpolated linearly between (held at the ends); version 1 files (no spread) load
+unchanged.
 
 Lookup (``GestureLibrary.lookup``): entries of the requested class (case-insensitive)
 and hand; if none exist for that hand, entries of the other hand are used mirrored
@@ -46,7 +51,8 @@ from rt.gesture.registration import register
 from rt.gesture.sggm import DEGREE, DOF_NAMES, N_DOF, GestureFunction
 
 FORMAT = "prosthand-gesture-library"
-VERSION = 1
+VERSION = 2  # 2 adds the optional per-entry "spread"; 1 is read as well
+READ_VERSIONS = (1, 2)
 DEFAULT_CLASS = "default-power-grasp"
 SIZE_WEIGHT = 0.5
 
@@ -60,6 +66,62 @@ DEFAULT_D_RANGE_M = (0.05, 0.35)
 
 
 @dataclass
+class GestureSpread:
+    """Expected RMS deviation (rad) of a new demonstration from F, per DOF, against D."""
+
+    d_m: np.ndarray  # [S] strictly increasing distances (m)
+    sd_rad: np.ndarray  # [S, 6]
+    takes: int = 0  # demonstrations it was estimated from
+    source: str = "takes"  # "takes" | "takes+population" | "population"
+
+    def at(self, d: float) -> np.ndarray:
+        """sd (rad) [6] at distance d (m), linear between the samples, held at the ends."""
+        return np.array([np.interp(d, self.d_m, self.sd_rad[:, j]) for j in range(N_DOF)])
+
+    def many(self, d: np.ndarray) -> np.ndarray:
+        """sd (rad) [N, 6] at distances d [N]."""
+        x = np.asarray(d, dtype=np.float64)
+        return np.column_stack([np.interp(x, self.d_m, self.sd_rad[:, j]) for j in range(N_DOF)])
+
+    def rms_rad(self) -> np.ndarray:
+        """Per-DOF RMS of the sd over its samples (rad) [6]."""
+        return np.sqrt(np.mean(self.sd_rad**2, axis=0))
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "d_m": [round(float(v), 5) for v in self.d_m],
+            "sd_deg": [[round(float(v), 3) for v in row] for row in np.degrees(self.sd_rad)],
+            "takes": int(self.takes),
+            "source": self.source,
+        }
+
+
+SPREAD_SOURCES = ("takes", "takes+population", "population")
+
+
+def _spread_from_json(obj: Any, where: str) -> GestureSpread:
+    if not isinstance(obj, dict):
+        raise InputError(f"{where}: expected an object with 'd_m' and 'sd_deg'")
+    d = obj.get("d_m")
+    if not (isinstance(d, list) and len(d) >= 1 and all(_num(v) and v >= 0 for v in d)):
+        raise InputError(f"{where}.d_m: expected a list of distances >= 0 (metres)")
+    if any(b <= a for a, b in zip(d, d[1:], strict=False)):
+        raise InputError(f"{where}.d_m: distances must increase strictly")
+    sd = obj.get("sd_deg")
+    if not (isinstance(sd, list) and len(sd) == len(d) and all(_numbers(r, N_DOF) for r in sd)):
+        raise InputError(f"{where}.sd_deg: expected {len(d)} lists of 6 numbers (one per d_m)")
+    if any(v < 0 for r in sd for v in r):
+        raise InputError(f"{where}.sd_deg: spreads must be >= 0 degrees")
+    takes = obj.get("takes", 0)
+    if not (isinstance(takes, int) and not isinstance(takes, bool) and takes >= 0):
+        raise InputError(f"{where}.takes: expected a count >= 0")
+    source = obj.get("source", "takes")
+    if source not in SPREAD_SOURCES:
+        raise InputError(f"{where}.source: expected one of {list(SPREAD_SOURCES)}, got {source!r}")
+    return GestureSpread(np.array(d, dtype=np.float64), np.radians(np.array(sd, dtype=np.float64)), takes, source)
+
+
+@dataclass
 class LibraryEntry:
     class_name: str
     size_m: np.ndarray  # [3]
@@ -70,6 +132,7 @@ class LibraryEntry:
     provenance: dict[str, Any] = field(default_factory=dict)
     fit: dict[str, Any] = field(default_factory=dict)
     cloud_m: np.ndarray | None = None
+    spread: GestureSpread | None = None  # version 2; None in version 1 files and paper-method entries
 
     @property
     def d_start(self) -> float:
@@ -88,6 +151,10 @@ class LibraryEntry:
             "d_range_m": [self.function.d_min, self.function.d_max],
             "d_start_m": self.d_start,
             "d_end_m": self.d_end,
+        }
+        if self.spread is not None:
+            out["spread"] = self.spread.to_json()
+        out |= {
             "fit": self.fit,
             "provenance": self.provenance,
         }
@@ -186,6 +253,7 @@ def _entry_from_json(obj: Any, where: str) -> LibraryEntry:
         if not isinstance(raw, list) or len(raw) < 4 or not all(_numbers(p, 3) for p in raw):
             raise InputError(f"{where}.cloud_m: expected a list of at least 4 [x, y, z] points (metres)")
         cloud = np.array(raw, dtype=np.float64)
+    spread = None if obj.get("spread") is None else _spread_from_json(obj["spread"], f"{where}.spread")
     return LibraryEntry(
         class_name=name.strip(),
         size_m=np.array(obj["size_m"], dtype=np.float64),
@@ -196,6 +264,7 @@ def _entry_from_json(obj: Any, where: str) -> LibraryEntry:
         provenance=prov,
         fit=fit,
         cloud_m=cloud,
+        spread=spread,
     )
 
 
@@ -205,8 +274,8 @@ def validate_library_json(doc: Any, name: str) -> list[LibraryEntry]:
         raise InputError(f"{name}: not a gesture library (expected a JSON object)")
     if doc.get("format") != FORMAT:
         raise InputError(f"{name}: format: expected {FORMAT!r}, got {doc.get('format')!r} (not a gesture library)")
-    if doc.get("version") != VERSION:
-        raise InputError(f"{name}: version: expected {VERSION}, got {doc.get('version')!r}")
+    if doc.get("version") not in READ_VERSIONS:
+        raise InputError(f"{name}: version: expected one of {list(READ_VERSIONS)}, got {doc.get('version')!r}")
     if "dof_names" in doc and doc["dof_names"] != list(DOF_NAMES):
         raise InputError(f"{name}: dof_names: expected {list(DOF_NAMES)}")
     entries = doc.get("entries")
@@ -221,9 +290,10 @@ def validate_library_json(doc: Any, name: str) -> list[LibraryEntry]:
 class GestureLibrary:
     """A list of entries with lookup by class, size and point-cloud registration."""
 
-    def __init__(self, entries: list[LibraryEntry] | None = None, source: str = "") -> None:
+    def __init__(self, entries: list[LibraryEntry] | None = None, source: str = "", version: int = VERSION) -> None:
         self.entries: list[LibraryEntry] = list(entries or [])
         self.source = source
+        self.version = version  # of the file it was loaded from; save() writes VERSION
 
     @classmethod
     def load(cls, path: str | os.PathLike[str] | None = None) -> GestureLibrary:
@@ -239,7 +309,7 @@ class GestureLibrary:
             doc = json.loads(text)
         except json.JSONDecodeError as exc:
             raise InputError(f"{p}: invalid JSON ({exc.msg} at line {exc.lineno})") from None
-        return cls(validate_library_json(doc, str(p)), source=str(p))
+        return cls(validate_library_json(doc, str(p)), source=str(p), version=int(doc["version"]))
 
     def to_json(self) -> dict[str, Any]:
         return {
@@ -308,6 +378,7 @@ def _mirrored(e: LibraryEntry) -> LibraryEntry:
         {**e.provenance, "mirrored_from": e.hand},
         e.fit,
         None if e.cloud_m is None else e.cloud_m * flip,
+        e.spread,
     )
 
 

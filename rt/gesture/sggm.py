@@ -24,6 +24,15 @@ Rules (documented in docs/gesture-library.md):
   (for all DOFs) and, per DOF, frames whose angle is an outlier; then the per-DOF fit
   is repeated (at most ``refit_iterations`` times) dropping residuals beyond
   ``residual_sigmas`` x 1.4826 x MAD(residuals) (at least ``residual_floor_deg``).
+  The rules never leave a DOF without data: if the Hampel masks keep fewer than
+  ``min_frames`` frames of a DOF, the frames whose D is no outlier (then every
+  segment frame) are used, and a refit that would keep fewer than ``min_frames``
+  stops with the previous inlier set. (Pooled demonstrations that disagree used to
+  fail here with "has only 0 inlier frames".)
+
+This module is the paper's method (``library build --method paper``). Pooling
+several demonstrations with alignment, a robust mean, rejection of a disagreeing
+demonstration and a stored spread is ``rt.gesture.pooling`` (the default).
 """
 
 from __future__ import annotations
@@ -290,8 +299,19 @@ def hampel_mask(x: np.ndarray, half_window: int, n_sigmas: float, floor: float) 
     return np.abs(resid[w_of, pos] - med[w_of]) <= thresh[w_of]
 
 
+def check_finite(demo: Demonstration) -> None:
+    """InputError naming the demonstration, frame and field of the first non-finite value."""
+    for name, arr in (("t", demo.t[:, None]), ("wrist", demo.wrist), ("object", demo.obj), ("alpha", demo.alpha_rad)):
+        bad = ~np.isfinite(arr)
+        if bad.any():
+            k, col = (int(v) for v in np.argwhere(bad)[0])
+            what = f"alpha '{DOF_NAMES[col]}'" if name == "alpha" else f"'{name}'"
+            raise InputError(f"{demo.source or 'demonstration'}: frame {k}: field {what} is not finite")
+
+
 def segment_demonstration(demo: Demonstration, rules: SggmRules = DEFAULT_RULES) -> Segment:
     """Grasping segment + Hampel outlier masks of one demonstration."""
+    check_finite(demo)
     start, end, ds = find_segment(demo, rules)
     sl = slice(start, end + 1)
     d = distance_series(demo.wrist[sl], demo.obj[sl])
@@ -330,20 +350,26 @@ def fit_demonstrations(
     coeffs = np.zeros((N_DOF, DEGREE + 1))
     floor = np.radians(rules.residual_floor_deg)
     src = ", ".join(d.source or "demonstration" for d in demos)
+    keep_frame = np.concatenate([s.keep_frame for s in segments])
     for j in range(N_DOF):
         mask = keep[:, j].copy()
+        # never let the outlier rules leave a DOF without data: fall back to the frames
+        # whose D is no outlier, then to every segment frame
+        if int(mask.sum()) < rules.min_frames:
+            mask = keep_frame.copy() if int(keep_frame.sum()) >= rules.min_frames else np.ones_like(mask)
+        base = mask.copy()
+        if np.ptp(d_all[mask]) <= 0.0:
+            raise InputError(f"{src}: DOF '{DOF_NAMES[j]}': the distance D does not vary over the segment")
         for _ in range(rules.refit_iterations + 1):
-            if int(mask.sum()) < rules.min_frames:
-                raise InputError(
-                    f"{src}: DOF '{DOF_NAMES[j]}' has only {int(mask.sum())} inlier frames (need {rules.min_frames})"
-                )
-            if np.ptp(d_all[mask]) <= 0.0:
-                raise InputError(f"{src}: DOF '{DOF_NAMES[j]}': the distance D does not vary over the segment")
             c = _polyfit(d_all[mask], a_all[mask, j])
             resid = a_all[:, j] - np.polynomial.polynomial.polyval(d_all, c)
             sigma = 1.4826 * float(np.median(np.abs(resid[mask] - np.median(resid[mask]))))
-            new_mask = keep[:, j] & (np.abs(resid) <= max(rules.residual_sigmas * sigma, floor))
+            new_mask = base & (np.abs(resid) <= max(rules.residual_sigmas * sigma, floor))
             if np.array_equal(new_mask, mask):
+                break
+            # a refit that would leave fewer than min_frames (demonstrations that disagree)
+            # or a degenerate D range keeps the previous inlier set
+            if int(new_mask.sum()) < rules.min_frames or np.ptp(d_all[new_mask]) <= 0.0:
                 break
             mask = new_mask
         coeffs[j] = c
