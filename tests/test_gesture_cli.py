@@ -101,3 +101,83 @@ def test_default_library_commands(capsys):
     code, out, _ = _run(capsys, "library", "show")
     assert code == 0 and str(default_library_path()) in out and "SYNTHETIC" in out
     assert all(name in out for name in OBJECTS)
+
+
+def test_build_methods_demo_dir_and_spread_in_show(tmp_path, capsys):
+    folder = tmp_path / "demos"
+    for name in ("cup", "fork", "apple", "bowl"):
+        for seed in (1, 2, 3):
+            save_demonstration(synth_demonstration(name, seed), folder / f"{name}_{seed}.jsonl")
+    lib = tmp_path / "lib.json"
+    code, out, _ = _run(capsys, "library", "build", "--demo-dir", str(folder), "--out", str(lib), "--json")
+    assert code == 0
+    entries = json.loads(out)["entries"]
+    assert [e["class"] for e in entries] == ["apple", "bowl", "cup", "fork"]
+    for e in entries:
+        assert e["method"] == "pooled" and e["demos"] == 3 and e["demos_used"] >= 2
+        assert len(e["spread_rms_deg"]) == 6 and all(v > 0 for v in e["spread_rms_deg"])
+    code, out, _ = _run(capsys, "library", "show", str(lib))
+    assert code == 0 and "format version 2" in out and out.count("spread (deg, RMS over D; ") == 4
+    code, out, _ = _run(capsys, "library", "show", str(lib), "--json")
+    shown = json.loads(out)
+    assert shown["version"] == 2 and shown["entries"][0]["spread"]["takes"] >= 2
+    assert len(shown["entries"][0]["spread_rms_deg"]) == 6
+    paper = tmp_path / "paper.json"
+    code, out, _ = _run(capsys, "library", "build", "--demo-dir", str(folder), "--method", "paper", "--out", str(paper),
+                        "--json")
+    assert code == 0 and all(e["method"] == "paper" and e["spread_rms_deg"] is None for e in json.loads(out)["entries"])
+    code, out, _ = _run(capsys, "library", "show", str(paper))
+    assert "spread (deg): -" in out
+    code, out, _ = _run(capsys, "library", "build", "--demo-dir", str(folder), "--out", str(tmp_path / "r.json"),
+                        "--reject-factor", "0", "--prior-k", "0", "0", "--align", "distance", "--json")
+    assert code == 0 and all(e["demos_used"] == 3 for e in json.loads(out)["entries"])
+    assert GestureLibrary.load(tmp_path / "r.json").entries[0].fit["prior"] is None
+
+
+def test_eval_loso_json(tmp_path, capsys):
+    folder = tmp_path / "demos"
+    for name in ("cup", "fork", "apple"):
+        for seed in (1, 2):
+            save_demonstration(synth_demonstration(name, seed), folder / f"{name}_{seed}.jsonl")
+    save_demonstration(synth_demonstration("mouse", 1), folder / "mouse_1.jsonl")
+    code, out, err = _run(capsys, "library", "eval", "--loso", "--demo-dir", str(folder), "--json")
+    assert code == 0 and "loso 1/3: apple" in err
+    res = json.loads(out)
+    assert res["methods"] == ["mean_pose", "single_paper", "pooled_paper", "single", "pooled"]
+    assert [o["class"] for o in res["objects"]] == ["apple", "cup", "fork"] and res["skipped"] == ["mouse"]
+    assert all(b["failed"] == 0 for b in res["builds"].values())
+    for o in res["objects"]:
+        assert o["rmse_deg"]["pooled"] < o["rmse_deg"]["mean_pose"]
+    code, out, err = _run(capsys, "library", "eval", "--loso", "--demo-dir", str(folder), "--quiet")
+    assert code == 0 and err == "" and "median" in out
+    code, _, err = _run(capsys, "library", "eval", "lib.json", "--loso", "--demo-dir", str(folder))
+    assert code == 1 and "give demonstrations, not LIB" in err
+    code, _, err = _run(capsys, "library", "eval", "--demo-dir", str(folder))
+    assert code == 1 and "need --loso" in err
+    code, _, err = _run(capsys, "library", "eval", "--loso", "--demo", str(folder / "mouse_1.jsonl"))
+    assert code == 1 and "no class has two or more demonstrations" in err
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ('{"class": "cup", "size_m": [0.1, 0.1, 0.1]}\n{"t": 0, "wrist": [0, 0, 0], "object": [0, 0, 1], '
+         '"alpha_deg": [1, 1, 1, 1, 1, 1]}\n', "bad.jsonl:2: field 't': only 1 usable frames"),
+        ('{"class": "cup", "size_m": [0.1, 0.1, 0.1]}\n{"t": 0, "wrist": [0, NaN, 0], "object": [0, 0, 1], '
+         '"alpha_deg": [1, 1, 1, 1, 1, 1]}\n', "bad.jsonl:2: field 'wrist': expected a list of 3 finite numbers"),
+        ('{"class": "cup", "size_m": [0.1, 0.1, 0.1]}\n{"t": 0.5, "wrist": [0, 0, 0], "object": [0, 0, 1], '
+         '"alpha_deg": [1, 1, 1, 1, 1, 1]}\n{"t": 0.2, "wrist": [0, 0, 0], "object": [0, 0, 1], '
+         '"alpha_deg": [1, 1, 1, 1, 1, 1]}\n', "bad.jsonl:3: field 't': times must increase strictly"),
+        ('{"class": "cupp", "size_m": [0.1, 0.1, 0.1]}\n', "bad.jsonl:1: field 'class': unknown class 'cupp'"),
+    ],
+)
+def test_bad_demonstration_is_a_one_line_error(tmp_path, capsys, text, expected):
+    bad = tmp_path / "bad.jsonl"
+    bad.write_text(text)
+    classes = tmp_path / "classes.txt"
+    classes.write_text("cup\nfork\n")
+    for argv in (("library", "build", "--demo", str(bad), "--classes", str(classes), "--out", str(tmp_path / "x.json")),
+                 ("library", "eval", "--demo", str(bad), "--classes", str(classes))):
+        code, _, err = _run(capsys, *argv)
+        assert code == 1 and expected in err and len(err.strip().splitlines()) == 1, err
+    assert not (tmp_path / "x.json").exists()
