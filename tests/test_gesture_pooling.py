@@ -104,7 +104,7 @@ def test_an_unusable_take_is_rejected_with_its_reason_and_alone_it_fails():
 def test_prior_shrinks_toward_the_other_entries():
     groups = [[take(f"{c}{k}", offset_deg=10.0 * i, seed=k, cls=c) for k in range(2)] for i, c in enumerate("abcd")]
     demos = [d for g in groups for d in g]
-    rules = PoolRules(prior_k_start=1.0, prior_k_hold=1.0)
+    rules = PoolRules(prior_k_start=1.0, prior_k_hold=1.0, prior_bandwidth_deg=None)
     with_prior = {e.class_name: e for e in build_entries(demos, pool=rules)}
     without = {e.class_name: e for e in build_entries(demos, pool=PoolRules(prior_k_start=0.0, prior_k_hold=0.0))}
     own = np.degrees(without["a"].function.evaluate(0.3))
@@ -112,10 +112,27 @@ def test_prior_shrinks_toward_the_other_entries():
     shrunk = np.degrees(with_prior["a"].function.evaluate(0.3))
     # n = 2 takes, k = 1 pseudo-take: weight 2/3 on the entry's own mean
     assert np.allclose(shrunk, others + 2.0 / 3.0 * (own - others), atol=0.3)
-    assert with_prior["a"].fit["prior"] == {"groups": 3, "weight_start": 0.6667, "weight_hold": 0.6667}
+    prior = with_prior["a"].fit["prior"]
+    assert (prior["groups"], prior["weight_start"], prior["weight_hold"], prior["bandwidth_deg"]) == (3, 0.6667, 0.6667, None)
+    assert sorted(n for n, _ in prior["nearest"]) == ["b", "c", "d"] and all(w == pytest.approx(1 / 3, abs=1e-3) for _, w in prior["nearest"])
     assert without["a"].fit["prior"] is None
     # fewer than prior_min_groups other entries: no prior
     assert build_entries(demos[:6], pool=rules)[0].fit["prior"] is None
+
+
+def test_prior_bandwidth_weighs_the_entries_that_close_alike():
+    """Entries b, c, d are 10, 20, 30 deg from a: with a 5 deg bandwidth the prior of a is
+    (almost) b alone; without a bandwidth it is the plain mean of b, c, d."""
+    demos = [take(f"{c}{k}", offset_deg=10.0 * i, seed=k, cls=c) for i, c in enumerate("abcd") for k in range(2)]
+    near = {e.class_name: e for e in build_entries(demos, pool=PoolRules(prior_k_start=2.0, prior_k_hold=2.0,
+                                                                         prior_bandwidth_deg=5.0))}
+    prior = near["a"].fit["prior"]
+    assert prior["nearest"][0][0] == "b" and prior["nearest"][0][1] > 0.99 and prior["bandwidth_deg"] == 5.0
+    # n = 2, k = 2: half way between a's own mean (+0) and b's (+10)
+    closed = OPEN_DEG + CLOSE_DEG
+    assert np.degrees(near["a"].function.evaluate(near["a"].d_end)) == pytest.approx(closed + 5.0, abs=0.5)
+    with pytest.raises(ValueError, match="prior_bandwidth_deg"):
+        PoolRules(prior_bandwidth_deg=0.0)
 
 
 def test_doc_alignment_keeps_the_closure_where_distance_smears_it():

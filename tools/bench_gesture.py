@@ -7,8 +7,9 @@
    from one take), the paper's fit to all other sequences pooled, and the pooled
    method with its shipped defaults; the pooled entries' stored spread against the
    held-out sequences (z_rms, within_1sd).
-2. **Real, leave-objects-out CV** (``--cv``, on by default): the pooled method's tuning
-   grid (alignment, rejection factor, prior pseudo-takes at DoC 0 and 1) is chosen on
+2. **Real, leave-objects-out CV** (on unless ``--no-cv``): the pooled method's tuning
+   grid (alignment, rejection factor, prior pseudo-takes at DoC 0 and 1, prior
+   similarity bandwidth) is chosen on
    3 of 4 folds of objects (objects sorted by name, fold = rank mod 4; criterion: mean
    LOSO RMSE over the training objects) and scored on the held-out fold; the held-out
    per-object figures of all folds are summarised. ``--cv-repeats N`` repeats it with
@@ -46,9 +47,9 @@ from rt.gesture.pooling import DEFAULT_POOL, PoolRules  # noqa: E402
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "grab_dev"
 GRID = {
     "align": ("doc", "distance"),
-    "reject_factor": (None, 2.0, 1.5),
-    "prior_k_start": (0.0, 0.25, 0.5, 1.0),
-    "prior_k_hold": (0.0, 0.25, 0.5),
+    "reject_factor": (None, 2.0),
+    "prior_k": ((0.0, 0.0), (0.5, 0.25), (0.5, 0.5), (1.0, 0.5), (1.0, 1.0), (2.0, 1.0), (4.0, 2.0)),
+    "prior_bandwidth_deg": (None, 5.0, 7.5, 10.0, 15.0, 20.0),
 }
 SPREAD_DOF = (0.5, 1.0, 2.0, 4.0)
 N_FOLDS = 4
@@ -63,8 +64,14 @@ def real_loso(data: LosoData) -> dict[str, Any]:
 
 
 def _configs() -> list[dict[str, Any]]:
-    keys = list(GRID)
-    return [dict(zip(keys, vals, strict=True)) for vals in itertools.product(*(GRID[k] for k in keys))]
+    """The tuning grid as PoolRules keyword sets (a bandwidth without a prior is left out)."""
+    out = []
+    for align, reject, (k0, k1), bw in itertools.product(*GRID.values()):
+        if (k0, k1) == (0.0, 0.0) and bw is not None:
+            continue
+        out.append({"align": align, "reject_factor": reject, "prior_k_start": k0, "prior_k_hold": k1,
+                    "prior_bandwidth_deg": bw})
+    return out
 
 
 def _per_object(result: dict[str, Any], method: str = "pooled") -> dict[str, float]:
@@ -81,7 +88,7 @@ def cross_validate(data: LosoData, repeats: int) -> dict[str, Any]:
         per = _per_object(res)
         objects = sorted(per)
         table.append([per[o] for o in objects])
-        if (i + 1) % 12 == 0:
+        if (i + 1) % 20 == 0:
             _log(f"  cv grid {i + 1}/{len(configs)}")
     a = np.array(table)
     n_obj = len(objects)
@@ -100,6 +107,7 @@ def cross_validate(data: LosoData, repeats: int) -> dict[str, Any]:
     folds = [ranked[k::N_FOLDS] for k in range(N_FOLDS)]
     held, chosen = run(folds)
     default_idx = next(i for i, c in enumerate(configs) if all(getattr(DEFAULT_POOL, k) == v for k, v in c.items()))
+    best_all = int(np.argmin(a.mean(axis=1)))
     out: dict[str, Any] = {
         "objects": objects,
         "folds": [[objects[i] for i in f] for f in folds],
@@ -108,6 +116,7 @@ def cross_validate(data: LosoData, repeats: int) -> dict[str, Any]:
         "held_out_median_deg": float(np.median(held)),
         "held_out_mean_deg": float(np.mean(held)),
         "default_config": configs[default_idx],
+        "chosen_on_all_objects": configs[best_all],
         "default_in_sample_median_deg": float(np.median(a[default_idx])),
         "default_in_sample_mean_deg": float(np.mean(a[default_idx])),
         "grid_size": len(configs),
@@ -180,6 +189,8 @@ def print_loso(res: dict[str, Any]) -> None:
         print(f"{o['class']:<15} {o['sequences']:>3}  " + "  ".join(f"  {_fmt(o['rmse_deg'][m])}" for m in res["methods"]) + tail)
     for key, label in (("median_rmse_deg", "median"), ("mean_rmse_deg", "mean")):
         print(f"{label:<15} {'':>3}  " + "  ".join(f"  {_fmt(res[key][m])}" for m in res["methods"]))
+    print(f"{'median (seqs)':<15} {'':>3}  " + "  ".join(f"  {_fmt(res['median_over_sequences_rmse_deg'][m])}"
+                                                          for m in res["methods"]))
     failed = {m: b["failed"] for m, b in res["builds"].items() if b["total"]}
     print(f"builds failed: {failed}; not scored (one sequence): {', '.join(res['skipped']) or '-'}")
     if "spread" in res:
@@ -197,6 +208,7 @@ def print_cv(cv: dict[str, Any]) -> None:
     print(f"  HELD-OUT folds together: median {cv['held_out_median_deg']:.2f} deg, mean {cv['held_out_mean_deg']:.2f} deg")
     print(f"  shipped defaults {cv['default_config']}: in-sample median {cv['default_in_sample_median_deg']:.2f}, "
           f"mean {cv['default_in_sample_mean_deg']:.2f} deg")
+    print(f"  chosen on all {len(cv['objects'])} objects (the shipped defaults should be this): {cv['chosen_on_all_objects']}")
     if "random_splits" in cv:
         r = cv["random_splits"]
         m = r["held_out_median_deg"]

@@ -25,7 +25,8 @@ Demonstrations of the same class with sizes within 15 % make one entry (--separa
 entry each); demonstrations of the other hand than --hand are mirrored. --method pooled
 (default): per-demonstration curves aligned in DoC, a demonstration that disagrees with
 the rest rejected, the mean shrunk toward the build's other entries (a prior, when the
-build has >= 3 other entries), F(D) a 4th-order polynomial of D, and the spread of the
+build has >= 3 other entries; those closing alike weigh most), F(D) a 4th-order
+polynomial of D, and the spread of the
 demonstrations stored per DOF. --method paper: the paper's least-squares 4th-order fit
 F_j(D) (eq. 3) to the segment frames (pooled frames when several). --demo-dir DIR takes
 every *.jsonl in DIR; --grab DIR a GRAB-format folder (demos/*.jsonl with joints/*.npy:
@@ -69,7 +70,8 @@ mean over the DOFs) for: mean_pose (the class's mean angles held constant), sing
 other sequences), single (pooled method from one sequence), pooled (pooled method).
 With --json prints {"methods", "objects": [{"class", "sequences", "rmse_deg": {method:
 deg or null}, "failed": {method: n}, "spread": {"sd_rms_deg", "z_rms", "within_1sd"}}],
-"median_rmse_deg": {method}, "mean_rmse_deg": {method}, "builds": {method: {"total",
+"median_rmse_deg": {method}, "mean_rmse_deg": {method}, "median_over_sequences_rmse_deg":
+{method}, "builds": {method: {"total",
 "failed"}}, "skipped": [classes with one sequence], "spread": {"median_z_rms",
 "median_within_1sd", "median_sd_rms_deg"}}. Progress goes to stderr (--quiet: none)."""
 
@@ -92,6 +94,9 @@ def _add_pool_rules(p: argparse.ArgumentParser) -> None:
     p.add_argument("--prior-k", type=float, nargs=2, default=(DEFAULT_POOL.prior_k_start, DEFAULT_POOL.prior_k_hold),
                    metavar=("START", "HOLD"),
                    help="pooled method: prior pseudo-demonstrations at DoC 0 and DoC 1 (0 0 = no prior)")
+    p.add_argument("--prior-bandwidth", type=float, default=DEFAULT_POOL.prior_bandwidth_deg or 0.0, metavar="DEG",
+                   help="pooled method: the prior weighs the other entries by similarity, exp(-r^2 / 2 DEG^2), "
+                        "r = RMS difference of their mean curves (0 = all entries equally)")
 
 
 def _pool_rules(args: argparse.Namespace) -> PoolRules:
@@ -101,7 +106,11 @@ def _pool_rules(args: argparse.Namespace) -> PoolRules:
     k0, k1 = (float(v) for v in args.prior_k)
     if k0 < 0 or k1 < 0:
         raise InputError(f"--prior-k: expected two numbers >= 0, got {k0} {k1}")
-    return replace(DEFAULT_POOL, align=args.align, reject_factor=reject, prior_k_start=k0, prior_k_hold=k1)
+    if args.prior_bandwidth < 0:
+        raise InputError(f"--prior-bandwidth: expected a number >= 0 (degrees), got {args.prior_bandwidth}")
+    bandwidth = float(args.prior_bandwidth) if args.prior_bandwidth > 0 else None
+    return replace(DEFAULT_POOL, align=args.align, reject_factor=reject, prior_k_start=k0, prior_k_hold=k1,
+                   prior_bandwidth_deg=bandwidth)
 
 
 def register(sub: argparse._SubParsersAction) -> None:

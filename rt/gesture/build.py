@@ -181,7 +181,8 @@ def pooled_entry(
         "rmse_deg": [round(float(v), 4) for v in np.degrees(fit.rmse_per_dof_rad)],
         "prior": fit.prior,
         "rules": {"reject_factor": pool.reject_factor, "prior_k_start": pool.prior_k_start,
-                  "prior_k_hold": pool.prior_k_hold, "prior_min_groups": pool.prior_min_groups,
+                  "prior_k_hold": pool.prior_k_hold, "prior_bandwidth_deg": pool.prior_bandwidth_deg,
+                  "prior_min_groups": pool.prior_min_groups,
                   "spread_prior_dof": pool.spread_prior_dof},
     }
     if fit.disagreement_rad:

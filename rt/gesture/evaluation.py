@@ -22,7 +22,8 @@ Methods (keys of the result):
   ``library build``).
 
 Per object the value is the mean over its held-out sequences; the summary is the
-median and the mean over objects. A build that fails is counted in ``failed`` and
+median and the mean over objects (and, beside them, the median over all held-out
+sequences). A build that fails is counted in ``failed`` and
 its sequence is left out of that method's mean (it is never silently replaced).
 For ``pooled`` the stored spread is checked against the held-out sequence:
 ``z_rms`` = RMS of (alpha - F) / sd over the scored frames (1 = the spread is right
@@ -106,6 +107,7 @@ def loso(
     takes = data.takes(pool)
     scored = [i for i, g in enumerate(data.groups) if len(g) >= 2]
     objects = []
+    per_sequence: dict[str, list[float]] = {m: [] for m in methods}
     builds = {m: {"total": 0, "failed": 0} for m in methods}
     for n_done, gi in enumerate(scored):
         group, gtakes = data.groups[gi], takes[gi]
@@ -162,6 +164,8 @@ def loso(
             for method, rs in singles.items():
                 if rs:
                     per[method].append(float(np.mean(rs)))
+        for m, v in per.items():
+            per_sequence[m] += v
         item: dict[str, Any] = {
             "class": group[0].class_name,
             "sequences": len(group),
@@ -186,6 +190,7 @@ def loso(
         vals = [o["rmse_deg"][m] for o in objects if o["rmse_deg"][m] is not None]
         summary["median_rmse_deg"][m] = float(np.median(vals)) if vals else None
         summary["mean_rmse_deg"][m] = float(np.mean(vals)) if vals else None
+    summary["median_over_sequences_rmse_deg"] = {m: (float(np.median(v)) if v else None) for m, v in per_sequence.items()}
     zs = [o["spread"] for o in objects if "spread" in o]
     if zs:
         summary["spread"] = {

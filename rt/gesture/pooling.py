@@ -25,11 +25,14 @@ which take disagrees with the rest. Rules (documented in docs/gesture-library.md
 3. **Mean.** M = the mean of the kept curves (each take weighs the same, whatever
    its frame count).
 4. **Prior (partial pooling).** When the build holds at least ``prior_min_groups``
-   other entries, M is shrunk toward their population curve P (the mean over those
-   entries of their mean curves): M <- P + n / (n + k) (M - P), k pseudo-takes,
-   linear in DoC from ``prior_k_start`` (DoC 0) to ``prior_k_hold`` (DoC 1). With
-   few takes an object's mean is mostly noise of the takes; the population is the
-   better guess for the part the takes cannot pin down. k = 0 switches it off.
+   other entries, M is shrunk toward their population curve P: M <- P + n / (n + k)
+   (M - P), k pseudo-takes, linear in DoC from ``prior_k_start`` (DoC 0) to
+   ``prior_k_hold`` (DoC 1). P is a weighted mean of the other entries' mean curves
+   M_g, weights exp(-r_g^2 / (2 h^2)) with r_g the RMS over grid and DOFs of M_g - M
+   and h = ``prior_bandwidth_deg`` (the entries that close like this one count most;
+   None: all equally). With few takes an object's mean is mostly noise of the takes;
+   objects grasped alike are the better guess for the part the takes cannot pin
+   down. k = 0 switches it off.
 5. **F.** M is mapped back to D (doc: D = D_start - DoC (D_start - D_end), with the
    kept takes' mean D_start and D_end) and fitted by least squares with a 4th-order
    polynomial of D over [D_end, D_start] (distance: over the takes' D range): an
@@ -75,8 +78,9 @@ class PoolRules:
 
     align: str = "doc"
     reject_factor: float | None = 2.0
-    prior_k_start: float = 0.5
-    prior_k_hold: float = 0.25
+    prior_k_start: float = 2.0
+    prior_k_hold: float = 1.0
+    prior_bandwidth_deg: float | None = 10.0
     prior_min_groups: int = 3
     spread_prior_dof: float = 1.0
     doc_points: int = 41
@@ -91,6 +95,8 @@ class PoolRules:
             raise ValueError(f"reject_factor must be > 1 (or None), got {self.reject_factor}")
         if self.prior_k_start < 0 or self.prior_k_hold < 0:
             raise ValueError("prior_k_start and prior_k_hold must be >= 0")
+        if self.prior_bandwidth_deg is not None and not self.prior_bandwidth_deg > 0:
+            raise ValueError(f"prior_bandwidth_deg must be > 0 (or None), got {self.prior_bandwidth_deg}")
 
     def grid(self) -> np.ndarray:
         """The alignment grid: DoC 0..1, or D (m) 0..distance_max_m."""
@@ -168,17 +174,35 @@ def prepare_takes(
 
 @dataclass
 class Population:
-    """The other entries of a build: their mean curve and pooled between-take variance."""
+    """The other entries of a build: their mean curves and pooled between-take variance."""
 
-    mean: np.ndarray  # [G, 6] rad, mean over groups of the group means
+    group_means: np.ndarray  # [groups, G, 6] rad, each entry's mean take curve
     between_var: np.ndarray | None  # [G, 6] rad^2, pooled over groups with >= 2 takes
     between_dof: int
-    groups: int
+    names: list[str] = field(default_factory=list)  # class of each group
+
+    @property
+    def groups(self) -> int:
+        return int(self.group_means.shape[0])
+
+    @property
+    def mean(self) -> np.ndarray:
+        """[G, 6] the plain mean over the groups."""
+        return self.group_means.mean(axis=0)
+
+    def weights(self, like: np.ndarray, bandwidth_deg: float | None) -> np.ndarray:
+        """Weight of each group for an entry whose mean curve is ``like`` [G, 6] (rule 4), sum 1."""
+        if bandwidth_deg is None:
+            return np.full(self.groups, 1.0 / self.groups)
+        r2 = np.mean((self.group_means - like[None]) ** 2, axis=(1, 2))
+        w = np.exp(-(r2 - r2.min()) / (2.0 * np.radians(bandwidth_deg) ** 2))  # nearest weighs 1: no underflow
+        return w / w.sum()
 
 
 def population(groups: Sequence[Sequence[Take]]) -> Population | None:
     """Population of the usable takes of ``groups`` (None when no group has a usable take)."""
     means = []
+    names = []
     ss = None
     dof = 0
     for g in groups:
@@ -188,13 +212,14 @@ def population(groups: Sequence[Sequence[Take]]) -> Population | None:
         c = np.stack(curves)
         m = c.mean(axis=0)
         means.append(m)
+        names.append(g[0].demo.class_name)
         if len(curves) >= 2:
             s = np.sum((c - m) ** 2, axis=0)
             ss = s if ss is None else ss + s
             dof += len(curves) - 1
     if not means:
         return None
-    return Population(np.mean(means, axis=0), None if ss is None else ss / dof, dof, len(means))
+    return Population(np.stack(means), None if ss is None else ss / dof, dof, names)
 
 
 @dataclass
@@ -273,9 +298,14 @@ def pool_takes(takes: Sequence[Take], pool: PoolRules = DEFAULT_POOL, prior: Pop
         assert prior is not None
         k = pool.prior_k_start + (pool.prior_k_hold - pool.prior_k_start) * doc_grid
         w = (n / (n + k))[:, None]
-        target = prior.mean + w * (mean - prior.mean)
+        gw = prior.weights(mean, pool.prior_bandwidth_deg)
+        pm = np.tensordot(gw, prior.group_means, axes=1)
+        target = pm + w * (mean - pm)
+        top = np.argsort(-gw)[:3]
         prior_info = {"groups": prior.groups, "weight_start": round(float(n / (n + pool.prior_k_start)), 4),
-                      "weight_hold": round(float(n / (n + pool.prior_k_hold)), 4)}
+                      "weight_hold": round(float(n / (n + pool.prior_k_hold)), 4),
+                      "bandwidth_deg": pool.prior_bandwidth_deg,
+                      "nearest": [[prior.names[i] if i < len(prior.names) else "", round(float(gw[i]), 4)] for i in top]}
     # rule 5: F as a polynomial of D
     if pool.align == "doc":
         d_fit = d_start - grid * (d_start - d_end)
