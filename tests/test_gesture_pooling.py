@@ -101,36 +101,56 @@ def test_an_unusable_take_is_rejected_with_its_reason_and_alone_it_fails():
         build_entries([still, replace(still, source="still2.jsonl")])
 
 
+def scattered(scatter_deg: float, step_deg: float = 10.0, classes: str = "abcd") -> list[Demonstration]:
+    """Two takes per class, classes step_deg apart, the takes +-scatter_deg around their class."""
+    return [take(f"{c}{k}", offset_deg=step_deg * i + (2 * k - 1) * scatter_deg, seed=k, cls=c)
+            for i, c in enumerate(classes) for k in range(2)]
+
+
 def test_prior_shrinks_toward_the_other_entries():
-    groups = [[take(f"{c}{k}", offset_deg=10.0 * i, seed=k, cls=c) for k in range(2)] for i, c in enumerate("abcd")]
-    demos = [d for g in groups for d in g]
+    demos = scattered(8.0)
     rules = PoolRules(prior_k_start=1.0, prior_k_hold=1.0, prior_bandwidth_deg=None)
     with_prior = {e.class_name: e for e in build_entries(demos, pool=rules)}
     without = {e.class_name: e for e in build_entries(demos, pool=PoolRules(prior_k_start=0.0, prior_k_hold=0.0))}
+    prior = with_prior["a"].fit["prior"]
+    # the other entries' noise ratio: takes 16 deg apart (sigma^2 = 128), means of b, c, d 10 deg apart
+    # (variance 100 less 128 / 2): rho = 128 / 36 = 3.6
+    assert prior["noise_ratio"] == pytest.approx(128 / 36, rel=0.05)
     own = np.degrees(without["a"].function.evaluate(0.3))
     others = np.mean([np.degrees(without[c].function.evaluate(0.3)) for c in "bcd"], axis=0)
     shrunk = np.degrees(with_prior["a"].function.evaluate(0.3))
-    # n = 2 takes, k = 1 pseudo-take: weight 2/3 on the entry's own mean
-    assert np.allclose(shrunk, others + 2.0 / 3.0 * (own - others), atol=0.3)
-    prior = with_prior["a"].fit["prior"]
-    assert (prior["groups"], prior["weight_start"], prior["weight_hold"], prior["bandwidth_deg"]) == (3, 0.6667, 0.6667, None)
-    assert sorted(n for n, _ in prior["nearest"]) == ["b", "c", "d"] and all(w == pytest.approx(1 / 3, abs=1e-3) for _, w in prior["nearest"])
+    w = 2.0 / (2.0 + prior["noise_ratio"])  # n = 2 takes, k = rho x 1 pseudo-takes
+    assert np.allclose(shrunk, others + w * (own - others), atol=0.3)
+    assert (prior["groups"], prior["weight_start"], prior["bandwidth_deg"]) == (3, pytest.approx(w, abs=1e-4), None)
+    assert sorted(n for n, _ in prior["nearest"]) == ["b", "c", "d"]
+    assert all(v == pytest.approx(1 / 3, abs=1e-3) for _, v in prior["nearest"])
     assert without["a"].fit["prior"] is None
     # fewer than prior_min_groups other entries: no prior
     assert build_entries(demos[:6], pool=rules)[0].fit["prior"] is None
 
 
+def test_consistent_takes_are_trusted_and_single_takes_get_no_prior():
+    """Takes that repeat each other closely (rho ~ 0) keep their own mean; without any entry
+    of two takes rho cannot be estimated and there is no prior (the paper's one-demo case)."""
+    consistent = {e.class_name: e for e in build_entries(scattered(0.2), pool=PoolRules(prior_k_start=4.0, prior_k_hold=4.0))}
+    assert consistent["a"].fit["prior"]["noise_ratio"] < 0.01
+    assert np.degrees(consistent["a"].function.evaluate(consistent["a"].d_end)) == pytest.approx(
+        OPEN_DEG + CLOSE_DEG, abs=0.3)
+    singles = build_entries([take(c, offset_deg=10.0 * i, cls=c) for i, c in enumerate("abcde")])
+    assert all(e.fit["prior"] is None for e in singles)
+
+
 def test_prior_bandwidth_weighs_the_entries_that_close_alike():
     """Entries b, c, d are 10, 20, 30 deg from a: with a 5 deg bandwidth the prior of a is
     (almost) b alone; without a bandwidth it is the plain mean of b, c, d."""
-    demos = [take(f"{c}{k}", offset_deg=10.0 * i, seed=k, cls=c) for i, c in enumerate("abcd") for k in range(2)]
+    demos = scattered(8.0)
     near = {e.class_name: e for e in build_entries(demos, pool=PoolRules(prior_k_start=2.0, prior_k_hold=2.0,
                                                                          prior_bandwidth_deg=5.0))}
     prior = near["a"].fit["prior"]
     assert prior["nearest"][0][0] == "b" and prior["nearest"][0][1] > 0.99 and prior["bandwidth_deg"] == 5.0
-    # n = 2, k = 2: half way between a's own mean (+0) and b's (+10)
+    w = 2.0 / (2.0 + 2.0 * prior["noise_ratio"])
     closed = OPEN_DEG + CLOSE_DEG
-    assert np.degrees(near["a"].function.evaluate(near["a"].d_end)) == pytest.approx(closed + 5.0, abs=0.5)
+    assert np.degrees(near["a"].function.evaluate(near["a"].d_end)) == pytest.approx(closed + (1 - w) * 10.0, abs=0.5)
     with pytest.raises(ValueError, match="prior_bandwidth_deg"):
         PoolRules(prior_bandwidth_deg=0.0)
 

@@ -48,7 +48,7 @@ DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data" / "grab_d
 GRID = {
     "align": ("doc", "distance"),
     "reject_factor": (None, 2.0),
-    "prior_k": ((0.0, 0.0), (0.5, 0.25), (0.5, 0.5), (1.0, 0.5), (1.0, 1.0), (2.0, 1.0), (4.0, 2.0)),
+    "prior_k": ((0.0, 0.0), (0.5, 0.25), (1.0, 0.5), (1.0, 1.0), (2.0, 1.0), (3.0, 1.5), (4.0, 2.0)),
     "prior_bandwidth_deg": (None, 5.0, 7.5, 10.0, 15.0, 20.0),
 }
 SPREAD_DOF = (0.5, 1.0, 2.0, 4.0)

@@ -24,10 +24,14 @@ which take disagrees with the rest. Rules (documented in docs/gesture-library.md
    build fails only when no take is usable.
 3. **Mean.** M = the mean of the kept curves (each take weighs the same, whatever
    its frame count).
-4. **Prior (partial pooling).** When the build holds at least ``prior_min_groups``
-   other entries, M is shrunk toward their population curve P: M <- P + n / (n + k)
-   (M - P), k pseudo-takes, linear in DoC from ``prior_k_start`` (DoC 0) to
-   ``prior_k_hold`` (DoC 1). P is a weighted mean of the other entries' mean curves
+4. **Prior (partial pooling, empirical Bayes).** When the build holds at least
+   ``prior_min_groups`` other entries, M is shrunk toward their population curve P:
+   M <- P + n / (n + k) (M - P) with k = rho x kappa pseudo-takes, kappa linear in DoC
+   from ``prior_k_start`` (DoC 0) to ``prior_k_hold`` (DoC 1) and rho =
+   ``Population.noise_ratio()`` = sigma^2 / tau^2, the other entries' between-take
+   variance over their between-entry variance: takes that repeat each other closely
+   (rho -> 0) are trusted, takes that scatter as much as objects differ are pooled.
+   Without an estimate of rho (no other entry with two takes) there is no prior. P is a weighted mean of the other entries' mean curves
    M_g, weights exp(-r_g^2 / (2 h^2)) with r_g the RMS over grid and DOFs of M_g - M
    and h = ``prior_bandwidth_deg`` (the entries that close like this one count most;
    None: all equally). With few takes an object's mean is mostly noise of the takes;
@@ -69,6 +73,7 @@ from rt.metrics import r2_score
 from rt.metrics import rmse as rmse_fn
 
 ALIGNS = ("doc", "distance")
+MAX_NOISE_RATIO = 4.0
 
 
 @dataclass(frozen=True)
@@ -180,6 +185,21 @@ class Population:
     between_var: np.ndarray | None  # [G, 6] rad^2, pooled over groups with >= 2 takes
     between_dof: int
     names: list[str] = field(default_factory=list)  # class of each group
+    sizes: list[int] = field(default_factory=list)  # usable takes of each group
+
+    def noise_ratio(self) -> float | None:
+        """sigma^2 / tau^2 (rule 4): the pooled between-take variance over the between-entry
+        variance of the entries' true means (variance of the group means less sigma^2 x
+        mean(1/n)), each averaged over grid and DOFs; clipped to [0, MAX_NOISE_RATIO].
+        None when it cannot be estimated (no entry with 2 takes, or fewer than 2 entries)."""
+        if self.between_var is None or self.groups < 2:
+            return None
+        sig2 = float(self.between_var.mean())
+        inv_n = float(np.mean([1.0 / n for n in self.sizes])) if self.sizes else 1.0
+        tau2 = float(self.group_means.var(axis=0, ddof=1).mean()) - sig2 * inv_n
+        if tau2 <= 0.0:
+            return MAX_NOISE_RATIO
+        return min(sig2 / tau2, MAX_NOISE_RATIO)
 
     @property
     def groups(self) -> int:
@@ -203,6 +223,7 @@ def population(groups: Sequence[Sequence[Take]]) -> Population | None:
     """Population of the usable takes of ``groups`` (None when no group has a usable take)."""
     means = []
     names = []
+    sizes: list[int] = []
     ss = None
     dof = 0
     for g in groups:
@@ -213,13 +234,14 @@ def population(groups: Sequence[Sequence[Take]]) -> Population | None:
         m = c.mean(axis=0)
         means.append(m)
         names.append(g[0].demo.class_name)
+        sizes.append(len(curves))
         if len(curves) >= 2:
             s = np.sum((c - m) ** 2, axis=0)
             ss = s if ss is None else ss + s
             dof += len(curves) - 1
     if not means:
         return None
-    return Population(np.stack(means), None if ss is None else ss / dof, dof, names)
+    return Population(np.stack(means), None if ss is None else ss / dof, dof, names, sizes)
 
 
 @dataclass
@@ -293,17 +315,19 @@ def pool_takes(takes: Sequence[Take], pool: PoolRules = DEFAULT_POOL, prior: Pop
     prior_info = None
     target = mean
     have_pop = prior is not None and prior.groups >= pool.prior_min_groups
-    use_prior = have_pop and (pool.prior_k_start > 0 or pool.prior_k_hold > 0)
+    ratio = prior.noise_ratio() if have_pop and prior is not None else None
+    use_prior = ratio is not None and (pool.prior_k_start > 0 or pool.prior_k_hold > 0)
     if use_prior:
-        assert prior is not None
-        k = pool.prior_k_start + (pool.prior_k_hold - pool.prior_k_start) * doc_grid
+        assert prior is not None and ratio is not None
+        k = ratio * (pool.prior_k_start + (pool.prior_k_hold - pool.prior_k_start) * doc_grid)
         w = (n / (n + k))[:, None]
         gw = prior.weights(mean, pool.prior_bandwidth_deg)
         pm = np.tensordot(gw, prior.group_means, axes=1)
         target = pm + w * (mean - pm)
         top = np.argsort(-gw)[:3]
-        prior_info = {"groups": prior.groups, "weight_start": round(float(n / (n + pool.prior_k_start)), 4),
-                      "weight_hold": round(float(n / (n + pool.prior_k_hold)), 4),
+        prior_info = {"groups": prior.groups, "noise_ratio": round(ratio, 4),
+                      "weight_start": round(float(n / (n + ratio * pool.prior_k_start)), 4),
+                      "weight_hold": round(float(n / (n + ratio * pool.prior_k_hold)), 4),
                       "bandwidth_deg": pool.prior_bandwidth_deg,
                       "nearest": [[prior.names[i] if i < len(prior.names) else "", round(float(gw[i]), 4)] for i in top]}
     # rule 5: F as a polynomial of D
