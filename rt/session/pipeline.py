@@ -437,7 +437,12 @@ class Pipeline:
         c = self.controller
         if self.cmd_state == "GRASPING" and c.function is not None and c.d_m is not None:
             tr.d_m[i] = c.d_m
-            tr.target[i] = c.limits.clip_into(c.function.evaluate(c.d_m), np.empty(6))
+            row = tr.target[i]
+            if hasattr(c.function, "evaluate_into"):  # no allocation per frame
+                c.function.evaluate_into(c.d_m, row)
+            else:
+                row[:] = c.function.evaluate(c.d_m)
+            c.limits.clip_into(row, row)
             c.locked_into(tr.locked[i])
         tr.n += 1
 
