@@ -1,0 +1,134 @@
+"""Anticipation: closing the fingers ahead of the paper's strict sequence.
+
+The paper's controller holds the semi-fist until the estimator commits, then drives F(D)
+of the committed object. In clutter the commit comes late in the reach, and the fingers
+spend the rest of it catching up with F(D) at the hand's speed (and, on a real RH56, its
+~66 ms command-to-motion latency). Two levers, each selectable, both off reproduces the
+paper:
+
+- **pre-shaping** (``control.preshape``): before the commit, when the estimator names a
+  leading object with confidence ``c`` (``IntentEstimate.confidence``: the reach-goal
+  estimator's posterior; MTR-GIE has none and is never pre-shaped), the target moves from
+  the semi-fist toward that object's F(D) by ``w = clip((c - preshape_from) /
+  (preshape_full - preshape_from), 0, 1)``. When the leading object changes, its F(D)
+  takes over at the controller's rate limit (no jump); at the commit the target is F(D)
+  of the committed object, where a correct pre-shape already is.
+- **lead** (``control.lead_s``): F is evaluated at the distance the wrist will have
+  ``lead_s`` from now (D + dD/dt * lead_s, dD/dt from a least-squares line through the last
+  ``LEAD_WINDOW_S`` of D), never below d_min: the fingers get there when the wrist does.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+
+LEAD_WINDOW_S = 0.15  # D's slope from this much of its history
+HISTORY = 32  # samples kept (> 90 Hz x LEAD_WINDOW_S)
+
+
+class Lead:
+    """D's recent history and the distance ``lead_s`` ahead (no allocation per call)."""
+
+    def __init__(self, lead_s: float) -> None:
+        self.lead_s = float(lead_s)
+        self._t = np.zeros(HISTORY)
+        self._d = np.zeros(HISTORY)
+        self._n = 0
+        self._i = 0
+
+    def reset(self) -> None:
+        self._n = 0
+        self._i = 0
+
+    def ahead(self, t: float, d: float, d_min: float) -> float:
+        """Record (t, d); return D ``lead_s`` ahead (d itself without lead or history)."""
+        self._t[self._i] = t
+        self._d[self._i] = d
+        self._i = (self._i + 1) % HISTORY
+        self._n = min(self._n + 1, HISTORY)
+        if self.lead_s <= 0.0 or self._n < 3:
+            return d
+        # least-squares slope over the samples within LEAD_WINDOW_S of t
+        st = sd = stt = std = 0.0
+        m = 0
+        for k in range(self._n):
+            tk = self._t[k]
+            if t - tk <= LEAD_WINDOW_S:
+                x = tk - t
+                st += x
+                sd += self._d[k]
+                stt += x * x
+                std += x * self._d[k]
+                m += 1
+        den = m * stt - st * st
+        if m < 3 or den <= 1e-12:
+            return d
+        slope = (m * std - st * sd) / den
+        if slope >= 0.0:  # moving away or still: no lead
+            return d
+        return max(d + slope * self.lead_s, d_min)
+
+
+class Preshape:
+    """The pre-commit target: the semi-fist blended toward the leading object's F(D)."""
+
+    def __init__(self, library: Any, limits: Any, hand_side: str, enabled: bool, c_from: float, c_full: float,
+                 lead_s: float) -> None:
+        self.library = library
+        self.limits = limits
+        self.hand_side = hand_side
+        self.enabled = bool(enabled)
+        self.c_from = float(c_from)
+        self.c_full = max(float(c_full), self.c_from + 1e-6)
+        self.lead = Lead(lead_s)
+        self._functions: dict[str, Any] = {}  # per object id: the library's F (one lookup per trial)
+        self._f = np.zeros(6)
+        self.weight = 0.0
+        self.leading: str | None = None
+
+    def reset(self) -> None:
+        self.lead.reset()
+        self.weight = 0.0
+        self.leading = None
+        self._functions.clear()
+
+    def _function(self, obj: Any) -> Any:
+        """The entry the commit would take for this object (class and size, as ``_commit``)."""
+        f = self._functions.get(obj.id)
+        if f is None:
+            size = None if obj.size is None else np.asarray(obj.size)
+            f = self.library.lookup(obj.class_name, size_m=size, hand=self.hand_side).entry.function
+            self._functions[obj.id] = f
+        return f
+
+    def into(self, now: float, estimate: Any, objects: dict[str, Any], wrist: np.ndarray, semi_fist: np.ndarray,
+             out: np.ndarray) -> bool:
+        """``out`` = the pre-shaped target; False (``out`` untouched) when there is none."""
+        self.weight = 0.0
+        if not self.enabled or estimate is None:
+            return False
+        conf = getattr(estimate, "confidence", None)
+        lead_id = getattr(estimate, "running", None)
+        obj = objects.get(lead_id) if lead_id is not None else None
+        if obj is None or conf is None or not math.isfinite(conf):
+            return False
+        w = min(max((conf - self.c_from) / (self.c_full - self.c_from), 0.0), 1.0)
+        if w <= 0.0:
+            return False
+        if lead_id != self.leading:
+            self.lead.reset()  # another object: its own distance history
+            self.leading = lead_id
+        f = self._function(obj)
+        d = math.dist((float(wrist[0]), float(wrist[1]), float(wrist[2])), obj.xyz)
+        d = self.lead.ahead(now, d, f.d_min)
+        if hasattr(f, "evaluate_into"):
+            f.evaluate_into(d, self._f)
+        else:
+            self._f[:] = f.evaluate(d)
+        self.limits.clip_into(self._f, self._f)
+        out[:] = semi_fist + w * (self._f - semi_fist)
+        self.weight = w
+        return True

@@ -1,0 +1,71 @@
+"""Anticipation (rt.control.anticipation): the lead distance and the pre-commit pre-shape."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pytest
+
+from calib.angle_map import AngleMap
+from rt.control.anticipation import Lead, Preshape
+from rt.control.limits import HandLimits
+from rt.gesture.library import GestureLibrary
+from rt.intent.base import SceneObject
+
+
+def test_lead_extrapolates_an_approach_and_never_passes_d_min():
+    lead = Lead(0.1)
+    out = [lead.ahead(k / 30, 0.5 - 0.3 * k / 30, 0.05) for k in range(10)]  # 0.3 m/s toward the object
+    assert out[0] == 0.5 and out[1] == pytest.approx(0.49)  # too little history: D itself
+    assert out[-1] == pytest.approx(0.5 - 0.3 * 9 / 30 - 0.03, abs=1e-9)  # 0.1 s ahead at 0.3 m/s
+    near = [lead.ahead(10 / 30 + k / 30, 0.06 - 0.3 * k / 30, 0.05) for k in range(3)]
+    assert min(near) >= 0.05
+
+
+def test_lead_is_off_when_the_wrist_moves_away_or_lead_is_zero():
+    away, off = Lead(0.1), Lead(0.0)
+    for k in range(6):
+        d = 0.3 + 0.1 * k / 30
+        assert away.ahead(k / 30, d, 0.05) == d
+        assert off.ahead(k / 30, 0.5 - 0.3 * k / 30, 0.05) == 0.5 - 0.3 * k / 30
+
+
+@dataclass
+class Est:
+    running: str | None
+    confidence: float | None
+
+
+def _preshape(enabled=True):
+    lib = GestureLibrary.load(None)
+    limits = HandLimits.from_angle_map(AngleMap.load(None))
+    return lib, Preshape(lib, limits, "right", enabled, 0.5, 0.9, 0.0)
+
+
+def test_preshape_blends_the_semi_fist_toward_the_leading_objects_f_by_confidence():
+    lib, pre = _preshape()
+    cup = SceneObject("cup", "cup", (0.0, 0.1, 0.7), (0.08, 0.1, 0.08))
+    objects = {"cup": cup}
+    wrist = np.array([0.2, 0.1, 0.5])
+    semi = np.radians([30.0, 30.0, 30.0, 30.0, 10.0, 30.0])
+    f = lib.lookup("cup", size_m=np.asarray(cup.size), hand="right").entry.function
+    full = pre.limits.clip_into(np.asarray(f.evaluate(math.dist(wrist, cup.xyz))), np.empty(6))
+    out = np.zeros(6)
+    assert not pre.into(0.0, Est("cup", 0.4), objects, wrist, semi, out) and pre.weight == 0.0
+    assert pre.into(0.0, Est("cup", 0.7), objects, wrist, semi, out)
+    assert pre.weight == pytest.approx(0.5) and np.allclose(out, semi + 0.5 * (full - semi))
+    assert pre.into(0.0, Est("cup", 0.95), objects, wrist, semi, out) and np.allclose(out, full)
+
+
+def test_no_preshape_without_confidence_an_object_or_when_off():
+    _, pre = _preshape()
+    _, off = _preshape(enabled=False)
+    objects = {"cup": SceneObject("cup", "cup", (0.0, 0.1, 0.7), (0.08, 0.1, 0.08))}
+    semi, out, wrist = np.zeros(6), np.full(6, 7.0), np.array([0.2, 0.1, 0.5])
+    assert not pre.into(0.0, Est("cup", None), objects, wrist, semi, out)  # MTR-GIE: no confidence
+    assert not pre.into(0.0, Est("bowl", 0.99), objects, wrist, semi, out)  # not on the table
+    assert not pre.into(0.0, None, objects, wrist, semi, out)
+    assert not off.into(0.0, Est("cup", 0.99), objects, wrist, semi, out)
+    assert np.all(out == 7.0)  # untouched
