@@ -1,9 +1,14 @@
-"""RH56 angle map: paper angle vector alpha (radians) <-> register units 0..1000 per DOF.
+"""RH56 angle map: paper angle vector alpha (radians) <-> register units 0..1000 per DOF,
+and the force map FORCE_ACT raw <-> newtons.
 
 Linear per DOF between (raw_open, angle_open) and (raw_closed, angle_closed); the data
 lives in a TOML file (``rh56_default.toml`` by default). A per-hand file overrides any
 subset of the default's keys. Out-of-range angles raise :class:`HandValueError` unless
 ``clip=True``.
+
+Forces: the published linear fits ``F = force_n_per_unit * raw + force_offset_n`` hold for a
+pushing finger (raw > 0; the fits were made over raw 91..1000), never below 0 N; raw <= 0
+(an unloaded or pulled sensor) maps with the slope alone, so an idle finger reads 0 N.
 """
 
 from __future__ import annotations
@@ -19,7 +24,7 @@ from firmware_bridge.errors import CalibrationError, HandValueError
 from firmware_bridge.registers import DOF_NAMES, N_DOF, RAW_MAX, RAW_MIN
 
 DEFAULT_PATH = Path(__file__).with_name("rh56_default.toml")
-DOF_KEYS = ("raw_open", "raw_closed", "angle_open_deg", "angle_closed_deg", "force_n_per_unit")
+DOF_KEYS = ("raw_open", "raw_closed", "angle_open_deg", "angle_closed_deg", "force_n_per_unit", "force_offset_n")
 TOL_RAD = 1e-9
 
 
@@ -65,6 +70,7 @@ class AngleMap:
     angle_closed_rad: np.ndarray
     force_n_per_unit: np.ndarray
     source: str = "default"
+    force_offset_n: np.ndarray | None = None  # None = zeros
 
     @classmethod
     def load(cls, path: str | Path | None = None) -> AngleMap:
@@ -92,8 +98,11 @@ class AngleMap:
                 raise CalibrationError(f"{source}: 'dof.{name}': angle_open_deg equals angle_closed_deg")
             if col["force_n_per_unit"][i] <= 0:
                 raise CalibrationError(f"{source}: 'dof.{name}.force_n_per_unit' must be > 0")
+            if abs(col["force_offset_n"][i]) > 5.0:
+                raise CalibrationError(f"{source}: 'dof.{name}.force_offset_n' = {col['force_offset_n'][i]:g} "
+                                       "is outside -5..5 N")
         return cls(col["raw_open"], col["raw_closed"], np.radians(col["angle_open_deg"]),
-                   np.radians(col["angle_closed_deg"]), col["force_n_per_unit"], source)
+                   np.radians(col["angle_closed_deg"]), col["force_n_per_unit"], source, col["force_offset_n"])
 
     # --------------------------------------------------------------------- ranges
 
@@ -147,10 +156,20 @@ class AngleMap:
     def to_deg(self, raw: np.ndarray) -> np.ndarray:
         return np.degrees(self.to_rad(raw))
 
+    @property
+    def offsets_n(self) -> np.ndarray:
+        return np.zeros(N_DOF) if self.force_offset_n is None else self.force_offset_n
+
     def forces_n(self, force_raw: np.ndarray) -> np.ndarray:
-        """FORCE_ACT raw[6] -> newtons[6]."""
-        return np.asarray(force_raw, dtype=float).reshape(-1) * self.force_n_per_unit
+        """FORCE_ACT raw[6] -> newtons[6]: ``max(a * raw + b, 0)`` for raw > 0, ``a * raw``
+        otherwise (a = force_n_per_unit, b = force_offset_n)."""
+        r = np.asarray(force_raw, dtype=float).reshape(-1)
+        a = self.force_n_per_unit
+        return np.where(r > 0, np.maximum(a * r + self.offsets_n, 0.0), a * r)
 
     def force_raw(self, force_n: np.ndarray) -> np.ndarray:
-        """newtons[6] -> raw force units (float, not rounded or range-checked)."""
-        return np.asarray(force_n, dtype=float).reshape(-1) / self.force_n_per_unit
+        """newtons[6] -> raw force units (float, not rounded or range-checked): the inverse
+        of :meth:`forces_n`, ``max((F - b) / a, 0)`` for F > 0 and ``F / a`` otherwise."""
+        f = np.asarray(force_n, dtype=float).reshape(-1)
+        a = self.force_n_per_unit
+        return np.where(f > 0, np.maximum((f - self.offsets_n) / a, 0.0), f / a)

@@ -141,6 +141,20 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "tighten_rate_deg_s": Key(NUM, 30.0, "speed of the extra contraction while tightening (deg/s)", _range(0.1, 1000.0)),
         "tighten_timeout_s": Key(NUM, 2.0, "tightening ends (-> HOLD) after this long at the latest (s)", _range(0.05, 60.0)),
         "feedback_max_age_s": Key(NUM, 0.1, "tightening only acts on hand readback younger than this (s)", _range(0.001, 10.0)),
+        "two_stage_closing": Key(bool, True, "close fast to control.approach_zone_deg before the gesture's final angles, "
+                                 "then at control.approach_speed into the object (the RH56's force stop overshoots "
+                                 "3x at full speed); false = hand.speed all the way (the paper's controller)"),
+        "approach_speed": Key(int, 25, "SPEED_SET (0..1000) of the final approach; the published RH56DFX force stop "
+                              "overshoots <= 5 % at <= 25", _range(1, 1000)),
+        "approach_zone_deg": Key(list, [10.0, 10.0, 10.0, 10.0, 4.0, 0.0], "per DOF: the fast stage ends this far "
+                                 "before the committed gesture's final angle (deg; 0 = this DOF never slows)",
+                                 _vec(6, 0.0, 90.0)),
+        "approach_settle_s": Key(NUM, 0.1, "the command waits at the zone boundary this long after the slow speed "
+                                 "was requested (the firmware acts ~60 ms late) (s)", _range(0.0, 2.0)),
+        "contact_force_n": Key(NUM, 0.3, "a DOF that feels this force during the fast stage slows at once (N)",
+                               _range(0.0, 20.0)),
+        "force_set_from_target": Key(bool, True, "FORCE_SET per DOF = control.force_threshold_n through the calibration's "
+                                     "force map (the firmware stops at the grip target); false = hand.force_limit raw"),
         "static_grasp": Key(list, [70.0, 70.0, 70.0, 70.0, 35.0, 60.0], "Static-MC fixed grasp pose, alpha degrees [6]", _vec(6, -90.0, 180.0)),
         "static_speed_deg_s": Key(NUM, 60.0, "Static-MC constant opening/closing speed (deg/s)", _range(0.1, 1000.0)),
     },
@@ -172,6 +186,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "detector_edge_sigma_px": Key(NUM, 2.0, "SIL detector stage: box edge noise (px, 1 sigma)", _range(0.0, 50.0)),
         "hold_s": Key(NUM, 1.5, "how long the simulated user holds still at the grasp point (s)", _range(0.0, 30.0)),
         "min_hold_force_n": Key(NUM, 1.0, "grasp success: every required DOF pushes at least this (N)", _range(0.0, 20.0)),
+        "hand_model": Key(str, "realistic", "emulated hand: realistic (the RH56DFX as published: firmware latencies, "
+                          "speed-dependent force-stop overshoot) | ideal (commands act at once, no overshoot; for "
+                          "throughput tests)", _choice("realistic", "ideal")),
     },
     "service": {
         "watchdog_s": Key(NUM, 5.0, "systemd WatchdogSec", _range(1.0, 600.0)),

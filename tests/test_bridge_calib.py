@@ -33,10 +33,25 @@ def test_out_of_range_raises_unless_clip():
     assert m.to_raw(np.radians([0, 0, 0, 100, 0, 0]), clip=True)[3] == 0
 
 
-def test_forces_use_the_per_dof_conversion():
+def test_forces_use_the_published_per_dof_fits():
     m = AngleMap.load()
-    assert np.allclose(m.forces_n([1000] * 6), [6.452, 6.452, 6.452, 7.478, 12.547, 12.547])
+    # correlllab/rh56_controller: "maximal forces at r=1000: index ~7.06 N, middle ~6.47 N,
+    # thumb_bend ~12.93 N" (F = a r + b); ring/pinky reuse middle, thumb rotation thumb bend
+    assert np.allclose(m.forces_n([1000] * 6), [6.47, 6.47, 6.47, 7.064, 12.931, 12.931])
     assert np.allclose(m.force_raw(m.forces_n([123] * 6)), 123)
+    # an unloaded sensor reads 0 N (not the fit's offset); a small raw reading never goes negative
+    assert np.all(m.forces_n([0] * 6) == 0.0)
+    assert np.all(m.forces_n([10] * 6) >= 0.0) and m.forces_n([10] * 6)[3] == 0.0
+    assert np.allclose(m.forces_n([-100] * 6), -100 * m.force_n_per_unit)
+    # newtons -> raw inverts the fit: 4 N on the index is (4 + 0.414) / 0.007478 raw
+    assert np.isclose(m.force_raw([4.0] * 6)[3], (4.0 + 0.414) / 0.007478)
+
+
+def test_force_offset_is_validated(tmp_path):
+    p = tmp_path / "bad.toml"
+    p.write_text("[dof.index]\nforce_offset_n = 9.0\n")
+    with pytest.raises(CalibrationError, match="force_offset_n"):
+        AngleMap.load(p)
 
 
 def test_per_hand_override(tmp_path):

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
+from firmware_bridge import registers as R
 from firmware_bridge.emulator import EmulatorServer, FaultConfig
 from rt.cli import main
 
@@ -29,7 +31,9 @@ def test_set_and_ping(link, capsys):
     assert main(["hand", "set", "--port", port, "--angles", "10,20,30,40,10,20", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["ok"] and len(out["angles_raw"]) == 6
-    assert [int(x) for x in server.model.target] == out["angles_raw"]
+    # the register holds the command at once (the realistic firmware moves ~60 ms later)
+    angle_set = np.frombuffer(server.model.read_memory(R.ANGLE_SET.addr, R.ANGLE_SET.nbytes), dtype="<i2")
+    assert [int(x) for x in angle_set] == out["angles_raw"]
     assert main(["hand", "ping", "--port", port, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["ok"]
     assert main(["hand", "clear-errors", "--port", port, "--json"]) == 0

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from firmware_bridge import open_hand
-from firmware_bridge.emulator import EmulatorServer, FaultConfig, HandModel
+from firmware_bridge.emulator import EmulatorServer, FaultConfig, HandModel, HandModelParams
 from firmware_bridge.errors import HandTimeoutError, HandValueError
 from firmware_bridge.registers import ErrorBit, StatusCode
 
@@ -27,7 +27,7 @@ class ManualClock:
 @pytest.fixture(params=["native", "modbus"])
 def rig(request, tmp_path):
     clock = ManualClock()
-    server = EmulatorServer(HandModel(clock=clock), tmp_path / "hand", protocol=request.param,
+    server = EmulatorServer(HandModel(HandModelParams.ideal(), clock=clock), tmp_path / "hand", protocol=request.param,
                             clock=clock, realtime_bytes=False).start()
     hand = open_hand(str(tmp_path / "hand"), protocol=request.param, timeout_s=0.5)
     yield hand, server, clock
@@ -130,7 +130,7 @@ def test_stale_bytes_are_flushed_before_a_request(rig):
 def test_corrupted_replies_are_retried_and_reported(tmp_path, protocol):
     clock = ManualClock()
     faults = FaultConfig(corrupt_rate=0.05)
-    with EmulatorServer(HandModel(clock=clock), tmp_path / "hand", protocol=protocol, faults=faults, seed=7,
+    with EmulatorServer(HandModel(HandModelParams.ideal(), clock=clock), tmp_path / "hand", protocol=protocol, faults=faults, seed=7,
                         clock=clock, realtime_bytes=False) as server:
         with open_hand(str(tmp_path / "hand"), protocol=protocol, timeout_s=0.03, retries=3) as hand:
             rng = np.random.default_rng(1)

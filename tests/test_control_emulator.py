@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from firmware_bridge import open_hand
-from firmware_bridge.emulator import EmulatorServer, HandModel
+from firmware_bridge.emulator import EmulatorServer, HandModel, HandModelParams
 from firmware_bridge.errors import BridgeError
 from rt.config import load_config
 from rt.control import Feedback, GraspController, State
@@ -31,7 +31,7 @@ class ManualClock:
 @pytest.fixture
 def rig(tmp_path):
     clock = ManualClock()
-    model = HandModel(clock=clock)
+    model = HandModel(HandModelParams.ideal(), clock=clock)  # the tightening rules, not the firmware
     server = EmulatorServer(model, tmp_path / "hand", protocol="native", clock=clock, realtime_bytes=False).start()
     hand = open_hand(str(tmp_path / "hand"), protocol="native", timeout_s=0.5, retries=0)
     yield hand, server, model, clock
@@ -46,9 +46,11 @@ def read_feedback(hand) -> Feedback:
         return Feedback(np.full(6, np.nan), np.zeros(6), None, False, math.inf)
 
 
-def test_controller_tightens_on_emulated_hand_forces(rig):
+def test_controller_tightens_on_emulated_hand_forces(rig, tmp_path):
+    """The paper's tightening rules (one closing speed) on the idealised hand."""
     hand, server, model, clock = rig
-    cfg = load_config()
+    (tmp_path / "c.toml").write_text("[control]\ntwo_stage_closing = false\n")
+    cfg = load_config(tmp_path / "c.toml")
     c = cfg.control
     amap = hand.calibration
     library = GestureLibrary.load(None)  # the shipped library

@@ -1,4 +1,5 @@
-"""HandModel physics on an injected clock (deterministic)."""
+"""HandModel physics on an injected clock (deterministic): the idealised hand
+(``HandModelParams.ideal``); the realistic firmware is tests/test_emulator_firmware.py."""
 
 from __future__ import annotations
 
@@ -35,7 +36,7 @@ def _read6(model: HandModel, reg: R.Register) -> np.ndarray:
 @pytest.fixture
 def hand():
     clock = ManualClock()
-    return HandModel(HandModelParams(stroke_time_s=1.0), clock=clock), clock
+    return HandModel(HandModelParams.ideal(stroke_time_s=1.0), clock=clock), clock
 
 
 def test_full_stroke_takes_the_stroke_time_at_full_speed(hand):

@@ -104,7 +104,7 @@ def _latch_over_current(monkeypatch, at_call: int, sticky: bool = False) -> None
 
 
 def test_a_sil_session_ends_the_faulted_trial_recovers_the_hand_and_goes_on(monkeypatch, tmp_path):
-    _latch_over_current(monkeypatch, at_call=45)
+    _latch_over_current(monkeypatch, at_call=30)
     out = tmp_path / "rep"
     code = main(["run", "--sim", "--fast", "--trials", "2", "--seed", "3", "--report", str(out), "--no-progress",
                  "--no-plots"])
@@ -123,7 +123,7 @@ def test_a_sil_session_ends_the_faulted_trial_recovers_the_hand_and_goes_on(monk
 
 
 def test_a_fault_that_does_not_clear_stops_the_session_with_the_reason(monkeypatch, tmp_path, capsys):
-    _latch_over_current(monkeypatch, at_call=45, sticky=True)
+    _latch_over_current(monkeypatch, at_call=30, sticky=True)
     cfg = tmp_path / "c.toml"
     cfg.write_text("[hand]\nfault_recovery_s = 2.0\n")
     out = tmp_path / "rep"

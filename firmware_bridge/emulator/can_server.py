@@ -17,7 +17,8 @@ from firmware_bridge.errors import TransportError
 
 class CanEmulatorServer(ServedHand):
     """Serve the model on ``interface:channel`` (e.g. ``virtual``/``vcan0`` via socketcan).
-    Reply timing: request plus reply frame bits at ``bitrate`` (no bit stuffing)."""
+    Reply timing: request plus reply frame bits at ``bitrate`` (no bit stuffing) plus the
+    firmware's reply latency (``HandModel.reply_latency()``)."""
 
     thread_name = "hand-emulator-can"
 
@@ -78,6 +79,8 @@ class CanEmulatorServer(ServedHand):
                 payload = bytes(data) if not write else bytes((m.write_ack if ok else m.write_nak,))
                 due = t0 + (m.frame_bits(len(msg.data)) + m.frame_bits(len(payload))) / self.bitrate
                 due += self.faults.config.extra_latency_ms / 1000.0
+                if self.realtime_bytes:
+                    due += self.model.reply_latency()  # the firmware's processing time
                 # corruption on CAN is caught by the controller's CRC: the frame is lost
                 out = self.faults.apply(payload)
                 if out is None or out != payload:

@@ -5,14 +5,30 @@ units) plus SI for time (s), temperature (deg C) and current (A internally, mA i
 registers). Time comes from an injectable ``clock`` (seconds), so a simulated clock can
 drive the physics deterministically; :meth:`HandModel.update` integrates up to "now".
 
+Two hands: ``HandModelParams()`` is the *realistic* RH56DFX (the default), calibrated to
+published bench figures of a real hand (``firmware_bridge.emulator.rh56dfx``);
+``HandModelParams.ideal()`` is the idealised hand (commands act at once, no force-stop
+overshoot, a 0.9 s full stroke), kept for throughput tests.
+
+Firmware (realistic hand; all on the model clock, so lockstep runs see it):
+
+* command-to-motion latency: a written ANGLE_SET, POS_SET, SPEED_SET or FORCE_SET shows
+  in the register memory at once but acts on the actuators ``command_latency_s`` later
+  (drawn per write from a seeded generator; writes act in the order they came);
+* reply latency (``reply_latency_s``): the time the firmware takes before it answers;
+  the servers (pty, CAN) add it to the wire time on the wall clock.
+
 Per DOF, each update step:
 
-* motion: the actuator moves toward ANGLE_SET at ``v = SPEED_SET/1000 * 1000/stroke_time_s``
-  register units per second (full stroke in ``stroke_time_s`` at SPEED_SET 1000);
+* motion: the actuator moves toward ANGLE_SET at ``v = SPEED_SET/1000 * full_speed_units_s``
+  register units per second (``stroke_time_s`` given: ``1000/stroke_time_s`` for every DOF);
 * contact: with an object set by :meth:`set_contact`, closing past ``contact_raw`` (smaller
   raw = more closed) produces ``FORCE_ACT = stiffness * (contact_raw - angle)``;
-* force stop: while closing, reaching FORCE_SET stops the DOF (STATUS FORCE_REACHED);
-  reaching ``stall_force_raw`` first stops it as STALL_STOP and latches ERROR.STALL;
+* force stop: while closing, reaching ``FORCE_SET * r(v)`` stops the DOF (STATUS
+  FORCE_REACHED), where ``r`` is the published peak/limit ratio at the DOF's speed (in
+  SPEED_SET units; 1 for the ideal hand), at most ``max_force_raw``; the stopped actuator
+  holds its position (self-locking), so the force stays at the peak. With FORCE_SET >=
+  ``stall_force_raw`` the stop is a STALL_STOP and latches ERROR.STALL;
 * current: ``i = i_idle + i_move (moving) + k_force * |force|`` while the DOF closes into the
   object; otherwise (opening: the contact pushes its way; force-stopped, latched, at rest)
   the force term is ``k_force * min(|force|, FORCE_SET)``: a larger external load is carried
@@ -26,28 +42,38 @@ Per DOF, each update step:
 
 from __future__ import annotations
 
+import random
 import threading
 import time
+from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
 from firmware_bridge import registers as R
+from firmware_bridge.emulator import rh56dfx
 from firmware_bridge.errors import HandValueError
 from firmware_bridge.registers import ErrorBit, StatusCode
 
 N = R.N_DOF
 
 
-@dataclass
+@dataclass(frozen=True)
 class HandModelParams:
-    """Model parameters; defaults documented in docs/protocol.md."""
+    """Model parameters. The defaults are the realistic RH56DFX (figures and sources:
+    ``rh56dfx`` and docs/protocol.md); :meth:`ideal` is the idealised hand."""
 
-    stroke_time_s: float = 0.9  # full 1000-unit stroke at SPEED_SET 1000
+    full_speed_units_s: tuple[float, ...] = rh56dfx.FULL_SPEED_UNITS_S  # per DOF at SPEED_SET 1000
+    stroke_time_s: float | None = None  # given: every DOF 1000 units in this long at SPEED_SET 1000
+    command_latency_s: tuple[float, float] = rh56dfx.COMMAND_LATENCY_S  # (lo, hi) uniform; (0, 0) = at once
+    reply_latency_s: tuple[float, float] = rh56dfx.REPLY_LATENCY_S  # (lo, hi) uniform, wall clock (servers)
+    overshoot_speed: tuple[float, ...] = rh56dfx.OVERSHOOT_SPEED  # SPEED_SET points of the table
+    overshoot_ratio: tuple[float, ...] = rh56dfx.OVERSHOOT_RATIO  # peak / FORCE_SET there; () = none
+    max_force_raw: float = rh56dfx.MAX_FORCE_RAW  # the actuator cannot push harder
     step_s: float = 0.002  # integration sub-step
     reach_tolerance: float = 1.0  # |angle - target| below this = reached
-    stall_force_raw: float = 1000.0  # the motor cannot push harder than this
+    stall_force_raw: float = 1000.0  # FORCE_SET at or above this: the stop is a stall
     ambient_c: float = 30.0
     thermal_tau_s: float = 120.0
     heat_c_per_a2s: float = 0.35  # deg C per second per A^2 of actuator current
@@ -55,13 +81,72 @@ class HandModelParams:
     temp_hysteresis_c: float = 5.0
     i_idle_a: float = 0.02
     i_move_a: float = 0.25
-    k_force_a_per_raw: float = 0.0012
+    k_force_a_per_raw: float = rh56dfx.K_FORCE_A_PER_RAW
     current_limit_ma: int = 1500
     # force sensor scale: newtons per FORCE_ACT unit (same defaults as calib/rh56_default.toml)
     sensor_n_per_raw: tuple[float, ...] = (0.006452, 0.006452, 0.006452, 0.007478, 0.012547, 0.012547)
     initial_angle: int = 1000
     initial_speed: int = 1000
     initial_force_set: int = 500
+
+    def __post_init__(self) -> None:
+        if len(self.full_speed_units_s) != N or any(not v > 0 for v in self.full_speed_units_s):
+            raise HandValueError(f"full_speed_units_s must hold {N} positive rates, got {self.full_speed_units_s}")
+        if self.stroke_time_s is not None and not self.stroke_time_s > 0:
+            raise HandValueError(f"stroke_time_s={self.stroke_time_s} must be positive (or None)")
+        for name in ("command_latency_s", "reply_latency_s"):
+            lo, hi = getattr(self, name)
+            if not 0.0 <= lo <= hi:
+                raise HandValueError(f"{name}={getattr(self, name)} must be (lo, hi) with 0 <= lo <= hi")
+        if self.overshoot_ratio:
+            sp, r = self.overshoot_speed, self.overshoot_ratio
+            if len(sp) != len(r) or any(b <= a for a, b in zip(sp, sp[1:], strict=False)) or any(x <= 0 for x in r):
+                raise HandValueError("overshoot_speed must increase and match overshoot_ratio (> 0) in length")
+        if not self.max_force_raw > 0 or not self.step_s > 0:
+            raise HandValueError("max_force_raw and step_s must be positive")
+
+    @classmethod
+    def ideal(cls, **overrides: object) -> HandModelParams:
+        """The idealised hand: commands act at once, replies come after the wire time only,
+        the force stop holds FORCE_SET exactly, 0.9 s full stroke (an assumption of the
+        first emulator; kept for throughput tests)."""
+        base = cls(stroke_time_s=0.9, command_latency_s=(0.0, 0.0), reply_latency_s=(0.0, 0.0),
+                   overshoot_ratio=(), max_force_raw=1000.0, k_force_a_per_raw=0.0012)
+        return replace(base, **overrides)  # type: ignore[arg-type]
+
+    @classmethod
+    def realistic(cls, **overrides: object) -> HandModelParams:
+        """The RH56DFX as published (the default)."""
+        return replace(cls(), **overrides)  # type: ignore[arg-type]
+
+    @classmethod
+    def named(cls, name: str, **overrides: object) -> HandModelParams:
+        """``"realistic"`` | ``"ideal"`` (e.g. from a config key or a CLI flag)."""
+        if name == "realistic":
+            return cls.realistic(**overrides)
+        if name == "ideal":
+            return cls.ideal(**overrides)
+        raise HandValueError(f"unknown hand model {name!r} (realistic | ideal)")
+
+    @property
+    def is_ideal(self) -> bool:
+        return self.command_latency_s[1] == 0.0 and not self.overshoot_ratio
+
+    def rates_units_s(self) -> np.ndarray:
+        """Register units per second at SPEED_SET 1000, per DOF."""
+        if self.stroke_time_s is not None:
+            return np.full(N, 1000.0 / self.stroke_time_s)
+        return np.asarray(self.full_speed_units_s, dtype=float)
+
+    def overshoot(self, speed: np.ndarray) -> np.ndarray:
+        """Peak / FORCE_SET of a force stop at this speed (SPEED_SET units, per DOF)."""
+        if not self.overshoot_ratio:
+            return np.ones_like(speed, dtype=float)
+        return np.interp(speed, self.overshoot_speed, self.overshoot_ratio)
+
+
+# motion commands go through the firmware's command latency (in the order they came)
+_DELAYED = ("ANGLE_SET", "POS_SET", "SPEED_SET", "FORCE_SET")
 
 
 class HandModel:
@@ -70,11 +155,19 @@ class HandModel:
     MEM_SIZE = 4096
 
     def __init__(self, params: HandModelParams | None = None, clock: Callable[[], float] | None = None,
-                 hand_id: int = 1) -> None:
+                 hand_id: int = 1, seed: int | None = 0) -> None:
         self.params = params or HandModelParams()
         self.clock: Callable[[], float] = clock or time.monotonic
         self.lock = threading.RLock()
         p = self.params
+        self._rates = p.rates_units_s()
+        # firmware delays, reproducible from ``seed`` (two streams: command effects in the
+        # model, reply latencies drawn by the servers)
+        self._cmd_rng = random.Random(seed)
+        self._reply_rng = random.Random(None if seed is None else seed + 1)
+        self._pending: deque[tuple[float, str, np.ndarray, np.ndarray]] = deque()
+        self._last_effect_t = -np.inf
+        self.commands_delayed = 0
         self.angle = np.full(N, float(p.initial_angle))
         self.target = self.angle.copy()
         self.speed_set = np.full(N, float(p.initial_speed))
@@ -136,23 +229,59 @@ class HandModel:
             self.contact_raw = c
             self.stiffness = k  # raw force units per register unit
 
+    def set_obstacle(self, obstacles: dict[int, float],
+                     stiffness_raw_per_unit: float = rh56dfx.OBSTACLE_STIFFNESS_RAW_PER_UNIT) -> None:
+        """A rigid object in the way of some DOFs: ``{dof index: register value where it
+        touches}``; the other DOFs move freely. Replaces any contact set before."""
+        c = np.full(N, np.nan)
+        for j, raw in obstacles.items():
+            if not 0 <= int(j) < N:
+                raise HandValueError(f"obstacle DOF {j} is outside 0..{N - 1}")
+            if not R.RAW_MIN <= float(raw) <= R.RAW_MAX:
+                raise HandValueError(f"obstacle at {raw} for {R.DOF_NAMES[int(j)]} is outside {R.RAW_MIN}..{R.RAW_MAX}")
+            c[int(j)] = float(raw)
+        self.set_contact(c, float(stiffness_raw_per_unit))
+
+    def reply_latency(self) -> float:
+        """One draw of the firmware's reply latency (s; the servers add it to the wire time)."""
+        lo, hi = self.params.reply_latency_s
+        if hi <= 0.0:
+            return 0.0
+        with self.lock:
+            return self._reply_rng.uniform(lo, hi)
+
+    @property
+    def pending_commands(self) -> int:
+        """Motion commands written but not yet acting (command latency)."""
+        return len(self._pending)
+
     def update(self, now: float | None = None) -> None:
-        """Integrate the physics up to ``now`` (default: the model clock)."""
+        """Integrate the physics up to ``now`` (default: the model clock), applying delayed
+        commands at their effect times on the way."""
         with self.lock:
             t = self.clock() if now is None else float(now)
             if self._t is None:
                 self._t = t
-            remaining = t - self._t
-            step = self.params.step_s
-            while remaining > 1e-12:
-                if self._at_rest():
-                    self._rest(remaining)  # nothing moves: exact thermal solution in one go
-                    break
-                dt = min(step, remaining)
-                self._step(dt)
-                remaining -= dt
-            self._t = max(self._t, t)
+            pending = self._pending
+            while pending and pending[0][0] <= t:
+                t_eff, name, idx, v = pending.popleft()
+                self._integrate_to(t_eff)
+                self._act(name, idx, v)
+            self._integrate_to(t)
             self._sync_mem()
+
+    def _integrate_to(self, t: float) -> None:
+        assert self._t is not None
+        remaining = t - self._t
+        step = self.params.step_s
+        while remaining > 1e-12:
+            if self._at_rest():
+                self._rest(remaining)  # nothing moves: exact thermal solution in one go
+                break
+            dt = min(step, remaining)
+            self._step(dt)
+            remaining -= dt
+        self._t = max(self._t, t)
 
     # ------------------------------------------------------------------ physics
 
@@ -199,14 +328,16 @@ class HandModel:
         blocked = self.errors != 0
         active = ~blocked & ~self._held
         delta = self.target - self.angle
-        rate = np.clip(self.speed_set, 0, 1000) / 1000.0 * (1000.0 / p.stroke_time_s)
+        rate = np.clip(self.speed_set, 0, 1000) / 1000.0 * self._rates
         move = np.clip(delta, -rate * dt, rate * dt)
         move[~active] = 0.0
         new_angle = self.angle + move
         force = self._contact_force(new_angle)
         closing = move < 0
-        # force stop (FORCE_SET) or stall (motor limit) while closing into an object
-        limit = np.minimum(self.force_set, p.stall_force_raw)
+        # force stop while closing into an object: FORCE_SET times the overshoot at the speed
+        # the DOF moves with (SPEED_SET units), at most what the actuator can push
+        speed = np.abs(move) / dt / self._rates * 1000.0
+        limit = np.minimum(self.force_set * p.overshoot(speed), p.max_force_raw)
         over = closing & (force >= limit) & (self.stiffness > 0)
         if np.any(over):
             # stop exactly where the force equals the limit
@@ -324,21 +455,18 @@ class HandModel:
         first = max(0, (addr - reg.addr) // reg.width)
         last = min(reg.count, -(-(end - reg.addr) // reg.width))
         idx = np.arange(first, last)
-        if reg is R.ANGLE_SET:
-            for i in idx:
-                if v[i] != R.ANGLE_KEEP and float(v[i]) != self.target[i]:
-                    self.target[i] = float(v[i])
-                    self._held[i] = False
-        elif reg is R.POS_SET:
-            for i in idx:
-                if v[i] != -1:
-                    self.target[i] = 1000.0 - float(v[i]) / 2.0
-                    self._held[i] = False
-        elif reg is R.SPEED_SET:
-            self.speed_set[idx] = v[idx]
-        elif reg is R.FORCE_SET:
-            self.force_set[idx] = v[idx]
-            self._held[idx] = False  # re-evaluated on the next step
+        if reg.name in _DELAYED:
+            lo, hi = self.params.command_latency_s
+            if hi <= 0.0:
+                self._act(reg.name, idx, v)
+                return
+            assert self._t is not None
+            t_eff = max(self._t + self._cmd_rng.uniform(lo, hi), self._last_effect_t)
+            self._last_effect_t = t_eff
+            self._pending.append((t_eff, reg.name, idx, v.copy()))
+            self.commands_delayed += 1
+            if len(self._pending) > 1000:  # a host flooding the bus: the firmware drops the oldest
+                self._pending.popleft()
         elif reg is R.CURRENT_LIMIT:
             self.current_limit_ma[idx] = v[idx]
         elif reg is R.CLEAR_ERROR and v[0] == 1:
@@ -349,6 +477,24 @@ class HandModel:
             self.baud_code = int(v[0])
         elif reg is R.GESTURE_FORCE_CLB and v[0] == 1:
             pass  # zeroing the force sensors is a no-op for the ideal model sensor
+
+    def _act(self, name: str, idx: np.ndarray, v: np.ndarray) -> None:
+        """A motion command takes effect on the actuators."""
+        if name == "ANGLE_SET":
+            for i in idx:
+                if v[i] != R.ANGLE_KEEP and float(v[i]) != self.target[i]:
+                    self.target[i] = float(v[i])
+                    self._held[i] = False
+        elif name == "POS_SET":
+            for i in idx:
+                if v[i] != -1:
+                    self.target[i] = 1000.0 - float(v[i]) / 2.0
+                    self._held[i] = False
+        elif name == "SPEED_SET":
+            self.speed_set[idx] = v[idx]
+        elif name == "FORCE_SET":
+            self.force_set[idx] = v[idx]
+            self._held[idx] = False  # re-evaluated on the next step
 
     def clear_errors(self) -> None:
         with self.lock:
@@ -366,6 +512,7 @@ class HandModel:
                 "angle": self.angle.tolist(), "target": self.target.tolist(), "force": self.force.tolist(),
                 "status": self.status.tolist(), "errors": self.errors.tolist(), "temp_c": self.temp_c.tolist(),
                 "speed_set": self.speed_set.tolist(), "force_set": self.force_set.tolist(),
+                "pending_commands": len(self._pending),
             }
 
 

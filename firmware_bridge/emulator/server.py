@@ -1,9 +1,11 @@
 """Serial (pty) server of the emulated hand: any host program can open ``link_path``.
 
-Byte timing: a reply is written when the request plus the reply would have crossed the
-bus, i.e. ``t_first_request_byte + (n_request + n_reply) * 10 / baud`` (+ extra latency),
-so a host sees wire-realistic throughput and latency. Requests are served in order; the
-bus is busy until the previous reply has been sent.
+Byte timing: a reply is written when the request, the firmware's reply latency
+(``HandModel.reply_latency()``: 3-4 ms on the realistic hand, 0 on the ideal one) and the
+reply would have crossed the bus, i.e. ``t_first_request_byte + n_request * 10 / baud +
+reply_latency + n_reply * 10 / baud`` (+ extra latency), so a host sees realistic
+throughput and latency. Requests are served in order; the bus is busy until the previous
+reply has been sent.
 """
 
 from __future__ import annotations
@@ -148,7 +150,8 @@ class EmulatorServer(ServedHand):
                 self.stats["rejected"] += 1
             reply = self.codec.encode_reply(req, data, ok)
             n_req = self.codec.request_size(req)
-            due = max(t_start, bus_free) + (n_req + len(reply)) * byte_s + extra
+            firmware = self.model.reply_latency() if self.realtime_bytes else 0.0
+            due = max(t_start, bus_free) + (n_req + len(reply)) * byte_s + firmware + extra
             out = self.faults.apply(reply)
             bus_free = due
             t_start = due

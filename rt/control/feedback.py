@@ -49,8 +49,12 @@ class Command:
                 overwritten by the next step: copy it to keep it.
     state       the controller state after this step
     events      events of this step (also logged to the controller's EventLog, if any)
+    speeds_raw  SPEED_SET the hand should run at (int [6], 0..1000; the controller's buffer),
+                or None = leave the hand's speed as it is. Written to the hand before the
+                angles (rt.control.closing: two-stage closing)
     """
 
     angles_rad: np.ndarray | None
     state: str
     events: list[ControlEvent] = field(default_factory=list)
+    speeds_raw: np.ndarray | None = None

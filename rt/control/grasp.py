@@ -21,6 +21,13 @@ States (``State``)::
     SAFE        after a hand bus error, or an error latched in the hand (feedback.hand_fault:
                 over-current, over-temperature, stall): the open pose, latched until ``reset()``
 
+Two-stage closing (control.two_stage_closing, on by default; ``rt.control.closing``): once a
+target is committed, each DOF closes at the hand's speed up to control.approach_zone_deg
+before the gesture's final angle, then at control.approach_speed into the object, so
+the firmware's force stop (FORCE_SET = control.force_threshold_n through the calibration,
+``force_limits_raw``) overshoots <= 5 % instead of ~3x. ``Command.speeds_raw`` carries the
+SPEED_SET per DOF.
+
 With control.max_force_n > 0 (off by default), a locked DOF pushed past it (the object
 pressed into the finger as the wrist moves on) yields: its command opens (up to control.yield_rate_deg_s, in proportion to the
 excess) until the force is below
@@ -52,7 +59,9 @@ from typing import Any
 
 import numpy as np
 
+from rt.control.closing import TwoStageClosing
 from rt.control.feedback import Command, ControlEvent, Feedback, as_feedback
+from rt.control.grip import force_limits_raw
 from rt.control.limits import HandLimits, deg_vec, rate_limit_into
 from rt.intent.base import SceneObject
 
@@ -76,9 +85,12 @@ FREE, LOCKED, CONTRACTED = 0, 1, 2
 
 
 class GraspController:
-    """``GraspController(cfg_control, library, angle_map)``; see the module docstring."""
+    """``GraspController(cfg_control, library, angle_map, hand_speed=cfg.hand.speed)``; see
+    the module docstring. ``force_limits_raw``: the FORCE_SET to write to the hand at start
+    (int [6]; None with control.force_set_from_target false: keep hand.force_limit)."""
 
-    def __init__(self, cfg_control, library, angle_map, hand_side: str = "right", events=None) -> None:  # noqa: ANN001
+    def __init__(self, cfg_control, library, angle_map, hand_side: str = "right", events=None,  # noqa: ANN001
+                 hand_speed: int = 1000) -> None:
         c = cfg_control
         self.library = library
         self.limits = HandLimits.from_angle_map(angle_map)
@@ -102,6 +114,11 @@ class GraspController:
         self.feedback_max_age_s = float(c.feedback_max_age_s)
         self.semi_fist = self._in_limits(deg_vec(c.semi_fist))
         self.open_pose = self._in_limits(deg_vec(c.open_pose))
+        self.closing = TwoStageClosing(self.limits, int(hand_speed), int(c.approach_speed),
+                                       deg_vec(c.approach_zone_deg), float(c.approach_settle_s),
+                                       float(c.contact_force_n), enabled=bool(c.two_stage_closing))
+        self.force_limits_raw = (force_limits_raw(angle_map, self.force_threshold_n)
+                                 if bool(c.force_set_from_target) else None)
         # preallocated buffers
         self._cmd = np.zeros(6)
         self._target = np.zeros(6)
@@ -141,6 +158,7 @@ class GraspController:
         self._extra[:] = 0.0
         self._yield_reported[:] = False
         self.d_m: float | None = None
+        self.closing.reset()
 
     def update_objects(self, objects: Sequence[SceneObject], now: float | None = None) -> None:
         """New object positions from the detector (the committed target keeps its id).
@@ -214,7 +232,8 @@ class GraspController:
         if self.state is State.SAFE:
             self._cmd[:] = self.open_pose
             self._have_cmd = True
-            return Command(self._cmd, self.state.value, events)
+            self.closing.reset()
+            return Command(self._cmd, self.state.value, events, self.closing.speeds_raw)
 
         if frame_time is None or now - frame_time > self.stale_s:
             if not self._stale_reported:
@@ -246,6 +265,7 @@ class GraspController:
         if self._release_requested and self.state in (State.GRASPING, State.TIGHTENING, State.HOLD):
             self._enter(events, now, State.RELEASE)
             self._done_reported = False
+            self.closing.reset()  # open at the hand's speed
         self._release_requested = False
 
         fresh = fb is not None and fb.age_s <= self.feedback_max_age_s and np.all(np.isfinite(fb.angles_rad))
@@ -271,6 +291,7 @@ class GraspController:
 
         if self.state in (State.GRASPING, State.TIGHTENING, State.HOLD):
             self._yield_overload(events, now, dt, fb if fresh else None)
+            self.closing.apply(now, self._target, fb.angles_rad if fresh else None, fb.forces_n if fresh else None)
 
         # rate limit from the last command (or the measured pose on the first command)
         if not self._have_cmd:
@@ -281,7 +302,7 @@ class GraspController:
             self._have_cmd = True
         rate_limit_into(self._cmd, self._target, self.max_rate * dt, self._cmd)
         self.limits.clip_into(self._cmd, self._cmd)
-        return Command(self._cmd, self.state.value, events)
+        return Command(self._cmd, self.state.value, events, self.closing.speeds_raw)
 
     # -------------------------------------------------------------- the stages
     def _commit(self, events: list[ControlEvent], now: float, committed: str) -> None:
@@ -303,6 +324,7 @@ class GraspController:
         self._yield_reported[:] = False
         self._d_ref = math.inf
         self._d_ref_t = now
+        self.closing.arm(self.limits.clip_into(self.function.evaluate(self.function.d_min), self._final))
         self._enter(events, now, State.GRASPING, target=committed, class_name=obj.class_name,
                     entry=res.entry.class_name)
 
