@@ -20,9 +20,13 @@ def register(sub: argparse._SubParsersAction) -> None:
         "emulate",
         help="serve an emulated hand on a pty (or a CAN bus) until SIGTERM/SIGINT",
         description="Open a pty, make --link a symlink to its slave end and serve an emulated RH56 "
-        "(physical model, wire-realistic byte timing). Prints one JSON line on stdout: "
+        "(physical model, wire-realistic byte timing). The hand is the realistic RH56DFX by default "
+        "(published firmware latencies, rise times and speed-dependent force-stop overshoot; "
+        "docs/protocol.md); --ideal serves the idealised hand (commands act at once, no overshoot) "
+        "for throughput tests. Prints one JSON line on stdout: "
         '{"event": "ready", "port": pty slave device (or CAN "interface:channel"), "link": --link, '
-        '"protocol", "transport", "baud", "id", "pid"}; on SIGTERM/SIGINT it removes the link, '
+        '"protocol", "transport", "baud", "id", "pid", "hand_model": "realistic" | "ideal", '
+        '"obstacle": {DOF name: register value} }; on SIGTERM/SIGINT it removes the link, '
         'prints {"event": "stopped", "stats": {requests, replies, dropped, corrupted, muted, '
         "bad_frames, ...}} and exits 0.",
     )
@@ -39,6 +43,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     emu.add_argument("--mute-after", type=int, default=None, help="stop answering after N replies")
     emu.add_argument("--seed", type=int, default=0, help="seed of the fault injection")
     emu.add_argument("--no-realtime-bytes", action="store_true", help="answer at once (no byte timing)")
+    emu.add_argument("--ideal", action="store_true",
+                     help="the idealised hand (no firmware latencies, no force-stop overshoot, 0.9 s stroke)")
+    emu.add_argument("--obstacle", default=None, metavar="DOF=RAW[,DOF=RAW...]",
+                     help="a rigid object in a finger's way: DOF (name, e.g. middle, or index 0..5) touches it "
+                     "at register value RAW (0..1000, 1000 = open); e.g. middle=500,index=450")
     emu.set_defaults(func=_emulate)
 
     def common(q: argparse.ArgumentParser) -> None:
@@ -137,15 +146,56 @@ def _clear(args: argparse.Namespace) -> int:
     return 0
 
 
-def _emulate(args: argparse.Namespace) -> int:
-    from firmware_bridge.emulator import CanEmulatorServer, EmulatorServer, FaultConfig
+def parse_obstacle(text: str) -> dict[int, float]:
+    """``"middle=500,3=450"`` -> {2: 500.0, 3: 450.0}; raises ProsthandError naming the bad part."""
+    from firmware_bridge.registers import DOF_NAMES, RAW_MAX, RAW_MIN
+    from rt.errors import ProsthandError
 
+    out: dict[int, float] = {}
+    for part in (p.strip() for p in text.split(",")):
+        name, sep, value = part.partition("=")
+        name = name.strip().lower().replace("-", "_")
+        if not sep or not name:
+            raise ProsthandError(f"--obstacle: {part!r} is not DOF=RAW (e.g. middle=500)")
+        if name.isdigit() and int(name) < len(DOF_NAMES):
+            j = int(name)
+        elif name in DOF_NAMES:
+            j = DOF_NAMES.index(name)
+        else:
+            raise ProsthandError(f"--obstacle: unknown DOF {name!r} in {part!r} (DOFs: {', '.join(DOF_NAMES)} or 0..5)")
+        try:
+            raw = float(value)
+        except ValueError:
+            raise ProsthandError(f"--obstacle: {value.strip()!r} in {part!r} is not a number") from None
+        if not RAW_MIN <= raw <= RAW_MAX:
+            raise ProsthandError(f"--obstacle: {part!r}: register value {raw:g} is outside {RAW_MIN}..{RAW_MAX}")
+        if j in out:
+            raise ProsthandError(f"--obstacle: {DOF_NAMES[j]} is given twice")
+        out[j] = raw
+    return out
+
+
+def _emulate(args: argparse.Namespace) -> int:
+    from firmware_bridge.emulator import (
+        CanEmulatorServer,
+        EmulatorServer,
+        FaultConfig,
+        HandModel,
+        HandModelParams,
+    )
+    from firmware_bridge.registers import DOF_NAMES
+
+    obstacle = parse_obstacle(args.obstacle) if args.obstacle else {}
     faults = FaultConfig(args.drop_rate, args.corrupt_rate, args.extra_latency_ms, args.mute_after)
+    kind = "ideal" if args.ideal else "realistic"
+    model = HandModel(HandModelParams.named(kind), hand_id=args.id, seed=args.seed)
+    if obstacle:
+        model.set_obstacle(obstacle)
     if args.transport == "serial":
-        server = EmulatorServer(link_path=args.link, protocol=args.protocol, baud=args.baud, hand_id=args.id,
+        server = EmulatorServer(model, link_path=args.link, protocol=args.protocol, baud=args.baud, hand_id=args.id,
                                 faults=faults, seed=args.seed, realtime_bytes=not args.no_realtime_bytes)
     else:
-        server = CanEmulatorServer(channel=args.link, interface=args.can_interface, hand_id=args.id,
+        server = CanEmulatorServer(model, channel=args.link, interface=args.can_interface, hand_id=args.id,
                                    faults=faults, seed=args.seed, bitrate=args.can_bitrate,
                                    realtime_bytes=not args.no_realtime_bytes)
     stop = threading.Event()
@@ -159,7 +209,8 @@ def _emulate(args: argparse.Namespace) -> int:
         import os
 
         print(json.dumps({"event": "ready", "port": server.port, "link": args.link, "protocol": args.protocol,
-                          "transport": args.transport, "baud": args.baud, "id": args.id, "pid": os.getpid()}),
+                          "transport": args.transport, "baud": args.baud, "id": args.id, "pid": os.getpid(),
+                          "hand_model": kind, "obstacle": {DOF_NAMES[j]: v for j, v in sorted(obstacle.items())}}),
               flush=True)
         while not stop.wait(0.2):
             if server.error is not None:
