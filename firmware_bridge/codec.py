@@ -44,6 +44,7 @@ FC_WRITE_MULTI = 0x10
 MAX_NATIVE_PAYLOAD = 252  # len byte <= 255
 MAX_MODBUS_REGISTERS_READ = 125
 MAX_MODBUS_REGISTERS_WRITE = 123
+MODBUS_MAX_SLAVE = 247
 
 
 @dataclass(frozen=True, slots=True)
@@ -183,6 +184,7 @@ class _StreamParser:
         self.frames = 0
         self.bad_frames = 0  # candidate frames rejected by checksum/CRC or layout
         self.discarded_bytes = 0
+        self.internal_errors = 0  # exceptions caught inside feed (a bug; the fuzzer counts them)
 
     @property
     def pending(self) -> int:
@@ -212,6 +214,7 @@ class _StreamParser:
         try:
             self._scan(out)
         except Exception:  # pragma: no cover - defensive: the parser must never raise
+            self.internal_errors += 1
             self.reset()
         if len(self._buf) > self.max_buffer:
             self._drop(len(self._buf) - self.max_buffer)
@@ -287,6 +290,12 @@ class NativeParser(_StreamParser):
 # ----------------------------------------------------------------------------- modbus
 
 
+def _check_slave(hand_id: int) -> None:
+    if not 1 <= hand_id <= MODBUS_MAX_SLAVE:
+        raise ProtocolError(f"hand id {hand_id} is not a Modbus slave address (1..{MODBUS_MAX_SLAVE}; "
+                            "248..255 are reserved, 0 is broadcast)")
+
+
 def _mb_frame(body: bytes) -> bytes:
     crc = crc16_modbus(body)
     return body + bytes((crc & 0xFF, crc >> 8))
@@ -311,6 +320,7 @@ class ModbusCodec:
     @staticmethod
     def encode_request(req: Request) -> bytes:
         _check_common(req.hand_id, req.addr)
+        _check_slave(req.hand_id)
         a_hi, a_lo = req.addr >> 8, req.addr & 0xFF
         if req.op == "read":
             n_reg = (req.nbytes + 1) // 2
@@ -331,6 +341,7 @@ class ModbusCodec:
 
     @staticmethod
     def encode_reply(req: Request, data: bytes | None = None, ok: bool = True) -> bytes:
+        _check_slave(req.hand_id)
         a_hi, a_lo = req.addr >> 8, req.addr & 0xFF
         if req.op == "read":
             fc = FC_READ

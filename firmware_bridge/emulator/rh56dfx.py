@@ -40,11 +40,11 @@ OVERSHOOT_SPEED = PUBLISHED_OVERSHOOT_SPEED
 
 #: register units per second at SPEED_SET 1000 per DOF (pinky, ring, middle, index, thumb
 #: bend, thumb rotation). A rate-limited step of 500 units rises (10 -> 90 %) in 400 / v:
-#: 0.20 s for the fingers, 0.25 s thumb bend, 0.30 s thumb rotation, inside the published
+#: 0.20 s for the fingers, 0.25 s thumb bend, 0.29 s thumb rotation, inside the published
 #: 0.18-0.30 s; it settles (within 10 units) after the command latency + 490 / v =
-#: 0.31-0.43 s, inside 0.27-0.43 s. The split between the joints is an assumption (the
+#: 0.30-0.42 s, inside 0.27-0.43 s. The split between the joints is an assumption (the
 #: source gives one range for index, middle and the thumb joints).
-FULL_SPEED_UNITS_S = (2000.0, 2000.0, 2000.0, 2000.0, 1600.0, 1333.0)
+FULL_SPEED_UNITS_S = (2000.0, 2000.0, 2000.0, 2000.0, 1600.0, 1380.0)
 
 #: firmware delay from a motion command (ANGLE_SET, POS_SET, SPEED_SET, FORCE_SET written)
 #: to its effect, uniform in this range (s). The published 66 ms (p50) is measured from
