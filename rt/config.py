@@ -139,8 +139,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "grasp_stop_s": Key(NUM, 0.5, "grasping also ends when D has not shrunk by 5 mm for this long at DoC >= grasp_stop_doc (s)", _range(0.05, 10.0)),
         "grasp_stop_doc": Key(NUM, 0.8, "DoC of F (0..1) from which a stopped wrist ends the grasping stage", _range(0.0, 1.0)),
         "tighten_rate_deg_s": Key(NUM, 30.0, "speed of the extra contraction while tightening (deg/s)", _range(0.1, 1000.0)),
-        "tighten_timeout_s": Key(NUM, 4.0, "tightening ends (-> HOLD) after this long at the latest (s); the slow "
-                                 "final approach (control.approach_speed) needs ~1.5 s for 7 deg", _range(0.05, 60.0)),
+        "tighten_timeout_s": Key(NUM, 2.0, "tightening ends (-> HOLD) after this long at the latest (s)", _range(0.05, 60.0)),
         "feedback_max_age_s": Key(NUM, 0.1, "tightening only acts on hand readback younger than this (s)", _range(0.001, 10.0)),
         "two_stage_closing": Key(bool, True, "close fast to control.approach_zone_deg before the gesture's final angles, "
                                  "then at control.approach_speed into the object (the RH56's force stop overshoots "
@@ -152,6 +151,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                  _vec(6, 0.0, 90.0)),
         "approach_settle_s": Key(NUM, 0.1, "the command waits at the zone boundary this long after the slow speed "
                                  "was requested (the firmware acts ~60 ms late) (s)", _range(0.0, 2.0)),
+        "approach_extra_s": Key(NUM, 2.0, "two-stage closing: tightening may last this much longer than "
+                                "control.tighten_timeout_s while a DOF is in the slow approach (7 deg at SPEED_SET 25 "
+                                "take ~1.5 s) (s)", _range(0.0, 60.0)),
         "contact_force_n": Key(NUM, 0.3, "a DOF that feels this force during the fast stage slows at once (N)",
                                _range(0.0, 20.0)),
         "force_set_from_target": Key(bool, True, "FORCE_SET per DOF = control.force_threshold_n through the calibration's "

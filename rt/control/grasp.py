@@ -16,6 +16,7 @@ States (``State``)::
                 contracts further (control.tighten_rate_deg_s), up to
                 control.extra_contraction_deg past a_f, and the DOF is done once it has
                 reached that. All DOFs locked/done, or control.tighten_timeout_s -> HOLD
+                (+ control.approach_extra_s while a free DOF is in the slow approach)
     HOLD        the final pose; after control.hold_s the event ``grasp_done``
     RELEASE     after ``request_release()``: to control.open_pose; event ``released`` on arrival
     SAFE        after a hand bus error, or an error latched in the hand (feedback.hand_fault:
@@ -111,6 +112,7 @@ class GraspController:
         self.stop_s = float(c.grasp_stop_s)
         self.stop_doc = float(c.grasp_stop_doc)
         self.tighten_timeout_s = float(c.tighten_timeout_s)
+        self.approach_extra_s = float(c.approach_extra_s)
         self.feedback_max_age_s = float(c.feedback_max_age_s)
         self.semi_fist = self._in_limits(deg_vec(c.semi_fist))
         self.open_pose = self._in_limits(deg_vec(c.open_pose))
@@ -416,6 +418,7 @@ class GraspController:
         lim.clip_into(self._target, self._target)
         if np.all(self._dof_state != FREE):
             self._enter(events, now, State.HOLD, reason="all_dofs_done")
-        elif now - self._state_since >= self.tighten_timeout_s:
+        elif now - self._state_since >= self.tighten_timeout_s + (
+                self.approach_extra_s if np.any(self.closing.slow_mask & (self._dof_state == FREE)) else 0.0):
             self._enter(events, now, State.HOLD, reason="timeout",
                         free=[int(j) for j in np.flatnonzero(self._dof_state == FREE)])
