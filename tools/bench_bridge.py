@@ -162,7 +162,12 @@ def command_to_motion_ms(hand, repeats: int, eps: int = 10) -> np.ndarray:
     return np.asarray(out) * 1e3
 
 
-def rise_times_s(hand, target: int = 500) -> np.ndarray:
+def rise_times_s(hand, target: int = 500, repeats: int = 5) -> np.ndarray:
+    """Median over ``repeats`` steps (a stalled poll on a busy machine spoils one)."""
+    return np.nanmedian(np.array([_rise_once(hand, target) for _ in range(repeats)]), axis=0)
+
+
+def _rise_once(hand, target: int) -> np.ndarray:
     """Step from open to ``target`` at SPEED_SET 1000; 10 -> 90 % rise per DOF (interpolated)."""
     hand.set_speeds_raw([1000] * 6)
     hand.set_angles_raw([1000] * 6)
