@@ -82,6 +82,15 @@ def _closes_1s_after_arrival(rig) -> bool:
     return rig.user_input(rig.reach_end_ns() + 1_000_000_000).close
 
 
+def _hand_latency_s(rig) -> tuple:
+    """The emulated hand's firmware command latency (lo, hi) once the rig has opened its link."""
+    rig.open()
+    try:
+        return rig.link.model.params.command_latency_s
+    finally:
+        rig.close()
+
+
 SIM_ROWS: list[tuple[str, Any, Callable[[Any], Any], Callable[[Any, Any], bool]]] = [
     ("trials", 7, lambda rig: rig.default_trials, lambda new, old: new == 7),
     ("seed", 11, lambda rig: rig.world.new_trial(0, 0.0).intended_class + str(rig.world.seed),
@@ -100,6 +109,7 @@ SIM_ROWS: list[tuple[str, Any, Callable[[Any], Any], Callable[[Any, Any], bool]]
      lambda new, old: "(geometric)" in new and "(geometric)" not in old),
     ("detector_min_visible", 0.9, lambda rig: rig.sim_detector.min_visible, lambda new, old: new == 0.9 != old),
     ("emg_trigger_delay_s", 2.0, _closes_1s_after_arrival, lambda new, old: old and not new),
+    ("hand_model", "ideal", _hand_latency_s, lambda new, old: new == (0.0, 0.0) and old[0] > 0.04),
 ]
 
 
@@ -150,6 +160,7 @@ PIPELINE_ROWS: list[tuple[str, str, Any, Callable[[Pipeline], Any]]] = [
     ("control", "semi_fist", [10.0] * 6, lambda p: np.allclose(np.degrees(p.controller.semi_fist), 10.0)),
     ("hand", "id", 7, lambda p: p.rig.link.model.hand_id == 7),
     ("hand", "protocol", "modbus", lambda p: p.rig.link.server.protocol == "modbus"),
+    ("hand", "speed", 700, lambda p: p.controller.closing.fast == 700 and set(p.full_speed) == {700}),
 ]
 
 
@@ -170,8 +181,17 @@ def test_render_ahead_reaches_the_real_time_sil_camera():
     assert rig.ahead_ns == 12_000_000
 
 
-def test_hand_speed_and_force_limit_are_written_to_the_hand():
-    cfg, rig = _rig({"hand": {"speed": 400, "force_limit": 250}})
+@pytest.mark.parametrize(("from_target", "expected"), [(False, [250] * 6), (True, None)])
+def test_hand_speed_and_force_limit_are_written_to_the_hand(from_target, expected):
+    """hand.force_limit is FORCE_SET unless control.force_set_from_target derives it from the
+    grip target (control.force_threshold_n through the calibration's force map)."""
+    from calib.angle_map import AngleMap
+    from rt.control.grip import force_limits_raw
+
+    cfg, rig = _rig({"hand": {"speed": 400, "force_limit": 250},
+                     "control": {"force_set_from_target": from_target, "force_threshold_n": 3.0}})
+    if expected is None:
+        expected = list(force_limits_raw(AngleMap.load(None), 3.0))
     kept: dict[str, Any] = {}
     rig_open = rig.open
 
@@ -182,4 +202,4 @@ def test_hand_speed_and_force_limit_are_written_to_the_hand():
     rig.open = open_and_keep
     opts = RunOptions(sim=True, fast=True, trials=1, progress=False, exit_after_first_command=True)
     Session(cfg, opts, rig=rig).run()
-    assert kept["model"].speed_set.tolist() == [400] * 6 and kept["model"].force_set.tolist() == [250] * 6
+    assert kept["model"].speed_set.tolist() == [400] * 6 and kept["model"].force_set.tolist() == expected

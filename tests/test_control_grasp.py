@@ -94,7 +94,7 @@ def run_reach(ctrl, hand, n_steps=150, speed_m_s=0.3, commit_at=5, t0=0.0):
 
 
 def test_intent_stage_holds_semi_fist_then_grasping_follows_f_of_d():
-    c = cfg()
+    c = cfg(lead_s=0.0)  # the paper's F(D) of the current D
     amap = AngleMap.load()
     ctrl = GraspController(c, library(), amap)
     ctrl.reset([OBJ])
@@ -109,6 +109,20 @@ def test_intent_stage_holds_semi_fist_then_grasping_follows_f_of_d():
     assert rec[25][4] > D_MIN
     np.testing.assert_allclose(rec[25][2], f.evaluate(rec[25][4]), atol=1e-9)
     assert ctrl.lookup.entry.class_name == "cup"
+
+
+def test_with_lead_grasping_commands_f_where_the_wrist_will_be():
+    lead = 0.12
+    ctrl = GraspController(cfg(lead_s=lead), library(), AngleMap.load())
+    ctrl.reset([OBJ])
+    rec = run_reach(ctrl, SpringHand(), n_steps=40, commit_at=20)
+    f = linear_function()
+    d = np.array([r[4] for r in rec[20:26]])
+    slope = np.polyfit(np.arange(len(d)) * DT, d, 1)[0]  # the wrist approaches: D shrinks
+    assert slope < 0 and rec[25][4] > D_MIN
+    ahead = max(rec[25][4] + slope * lead, D_MIN)
+    np.testing.assert_allclose(rec[25][2], f.evaluate(ahead), atol=2e-3)
+    assert np.all(rec[25][2] > f.evaluate(rec[25][4]))  # more closed than F of the current D
 
 
 def test_commands_are_rate_limited_and_within_limits():

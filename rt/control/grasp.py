@@ -3,9 +3,12 @@
 States (``State``)::
 
     INTENT      hand held in the semi-closed fist (control.semi_fist) until the intent
-                estimate commits a target -> GRASPING
+                estimate commits a target -> GRASPING; with control.preshape, blended
+                toward the leading object's F(D) by the estimator's confidence
+                (``rt.control.anticipation``)
     GRASPING    alpha = F(D) of the committed target's gesture function (library lookup by
-                class and size), D = |wrist - object|; a DOF whose force reaches
+                class and size), D = |wrist - object| (F taken control.lead_s ahead along
+                D's recent slope, never below d_min; 0 = the paper's); a DOF whose force reaches
                 control.force_threshold_n is locked at its measured angle;
                 D <= d_min(F) + control.grasp_end_margin_m, or the wrist has stopped
                 (D shrank by less than 5 mm in control.grasp_stop_s) with F's DoC at D >=
@@ -16,10 +19,18 @@ States (``State``)::
                 contracts further (control.tighten_rate_deg_s), up to
                 control.extra_contraction_deg past a_f, and the DOF is done once it has
                 reached that. All DOFs locked/done, or control.tighten_timeout_s -> HOLD
+                (+ control.approach_extra_s while a free DOF is in the slow approach)
     HOLD        the final pose; after control.hold_s the event ``grasp_done``
     RELEASE     after ``request_release()``: to control.open_pose; event ``released`` on arrival
     SAFE        after a hand bus error, or an error latched in the hand (feedback.hand_fault:
                 over-current, over-temperature, stall): the open pose, latched until ``reset()``
+
+Two-stage closing (control.two_stage_closing, on by default; ``rt.control.closing``): once a
+target is committed, each DOF closes at the hand's speed up to control.approach_zone_deg
+before the gesture's final angle, then at control.approach_speed into the object, so
+the firmware's force stop (FORCE_SET = control.force_threshold_n through the calibration,
+``force_limits_raw``) overshoots <= 5 % instead of ~3x. ``Command.speeds_raw`` carries the
+SPEED_SET per DOF.
 
 With control.max_force_n > 0 (off by default), a locked DOF pushed past it (the object
 pressed into the finger as the wrist moves on) yields: its command opens (up to control.yield_rate_deg_s, in proportion to the
@@ -52,7 +63,10 @@ from typing import Any
 
 import numpy as np
 
+from rt.control.anticipation import Lead, Preshape
+from rt.control.closing import TwoStageClosing
 from rt.control.feedback import Command, ControlEvent, Feedback, as_feedback
+from rt.control.grip import force_limits_raw
 from rt.control.limits import HandLimits, deg_vec, rate_limit_into
 from rt.intent.base import SceneObject
 
@@ -76,9 +90,12 @@ FREE, LOCKED, CONTRACTED = 0, 1, 2
 
 
 class GraspController:
-    """``GraspController(cfg_control, library, angle_map)``; see the module docstring."""
+    """``GraspController(cfg_control, library, angle_map, hand_speed=cfg.hand.speed)``; see
+    the module docstring. ``force_limits_raw``: the FORCE_SET to write to the hand at start
+    (int [6]; None with control.force_set_from_target false: keep hand.force_limit)."""
 
-    def __init__(self, cfg_control, library, angle_map, hand_side: str = "right", events=None) -> None:  # noqa: ANN001
+    def __init__(self, cfg_control, library, angle_map, hand_side: str = "right", events=None,  # noqa: ANN001
+                 hand_speed: int = 1000) -> None:
         c = cfg_control
         self.library = library
         self.limits = HandLimits.from_angle_map(angle_map)
@@ -99,9 +116,19 @@ class GraspController:
         self.stop_s = float(c.grasp_stop_s)
         self.stop_doc = float(c.grasp_stop_doc)
         self.tighten_timeout_s = float(c.tighten_timeout_s)
+        self.approach_extra_s = float(c.approach_extra_s)
         self.feedback_max_age_s = float(c.feedback_max_age_s)
         self.semi_fist = self._in_limits(deg_vec(c.semi_fist))
         self.open_pose = self._in_limits(deg_vec(c.open_pose))
+        self.closing = TwoStageClosing(self.limits, int(hand_speed), int(c.approach_speed),
+                                       deg_vec(c.approach_zone_deg), float(c.approach_settle_s),
+                                       float(c.contact_force_n), enabled=bool(c.two_stage_closing))
+        self.force_limits_raw = (force_limits_raw(angle_map, self.force_threshold_n)
+                                 if bool(c.force_set_from_target) else None)
+        # anticipation (rt.control.anticipation): pre-shaping before the commit, F(D) ahead by lead_s
+        self.preshape = Preshape(library, self.limits, hand_side, bool(c.preshape), float(c.preshape_from),
+                                 float(c.preshape_full), float(c.lead_s))
+        self.lead = Lead(float(c.lead_s))
         # preallocated buffers
         self._cmd = np.zeros(6)
         self._target = np.zeros(6)
@@ -141,6 +168,9 @@ class GraspController:
         self._extra[:] = 0.0
         self._yield_reported[:] = False
         self.d_m: float | None = None
+        self.closing.reset()
+        self.preshape.reset()
+        self.lead.reset()
 
     def update_objects(self, objects: Sequence[SceneObject], now: float | None = None) -> None:
         """New object positions from the detector (the committed target keeps its id).
@@ -214,7 +244,8 @@ class GraspController:
         if self.state is State.SAFE:
             self._cmd[:] = self.open_pose
             self._have_cmd = True
-            return Command(self._cmd, self.state.value, events)
+            self.closing.reset()
+            return Command(self._cmd, self.state.value, events, self.closing.speeds_raw)
 
         if frame_time is None or now - frame_time > self.stale_s:
             if not self._stale_reported:
@@ -246,11 +277,14 @@ class GraspController:
         if self._release_requested and self.state in (State.GRASPING, State.TIGHTENING, State.HOLD):
             self._enter(events, now, State.RELEASE)
             self._done_reported = False
+            self.closing.reset()  # open at the hand's speed
         self._release_requested = False
 
         fresh = fb is not None and fb.age_s <= self.feedback_max_age_s and np.all(np.isfinite(fb.angles_rad))
         if self.state is State.INTENT:
-            self._target[:] = self.semi_fist
+            if not (self._have_wrist and self.preshape.into(now, estimate, self._objects, self._wrist, self.semi_fist,
+                                                            self._target)):
+                self._target[:] = self.semi_fist
             committed = None if estimate is None else getattr(estimate, "committed", None)
             if committed is not None:
                 self._commit(events, now, committed)
@@ -271,6 +305,7 @@ class GraspController:
 
         if self.state in (State.GRASPING, State.TIGHTENING, State.HOLD):
             self._yield_overload(events, now, dt, fb if fresh else None)
+            self.closing.apply(now, self._target, fb.angles_rad if fresh else None, fb.forces_n if fresh else None)
 
         # rate limit from the last command (or the measured pose on the first command)
         if not self._have_cmd:
@@ -281,7 +316,7 @@ class GraspController:
             self._have_cmd = True
         rate_limit_into(self._cmd, self._target, self.max_rate * dt, self._cmd)
         self.limits.clip_into(self._cmd, self._cmd)
-        return Command(self._cmd, self.state.value, events)
+        return Command(self._cmd, self.state.value, events, self.closing.speeds_raw)
 
     # -------------------------------------------------------------- the stages
     def _commit(self, events: list[ControlEvent], now: float, committed: str) -> None:
@@ -303,6 +338,7 @@ class GraspController:
         self._yield_reported[:] = False
         self._d_ref = math.inf
         self._d_ref_t = now
+        self.closing.arm(self.limits.clip_into(self.function.evaluate(self.function.d_min), self._final))
         self._enter(events, now, State.GRASPING, target=committed, class_name=obj.class_name,
                     entry=res.entry.class_name)
 
@@ -338,10 +374,11 @@ class GraspController:
         w = self._wrist
         d = math.sqrt((w[0] - obj.xyz[0]) ** 2 + (w[1] - obj.xyz[1]) ** 2 + (w[2] - obj.xyz[2]) ** 2)
         self.d_m = d
+        d_cmd = self.lead.ahead(now, d, f.d_min)  # where the wrist will be when the fingers get there
         if hasattr(f, "evaluate_into"):
-            f.evaluate_into(d, self._target)
+            f.evaluate_into(d_cmd, self._target)
         else:
-            self._target[:] = f.evaluate(d)
+            self._target[:] = f.evaluate(d_cmd)
         self.limits.clip_into(self._target, self._target)
         if fb is not None:
             for j in range(6):
@@ -394,6 +431,7 @@ class GraspController:
         lim.clip_into(self._target, self._target)
         if np.all(self._dof_state != FREE):
             self._enter(events, now, State.HOLD, reason="all_dofs_done")
-        elif now - self._state_since >= self.tighten_timeout_s:
+        elif now - self._state_since >= self.tighten_timeout_s + (
+                self.approach_extra_s if np.any(self.closing.slow_mask & (self._dof_state == FREE)) else 0.0):
             self._enter(events, now, State.HOLD, reason="timeout",
                         free=[int(j) for j in np.flatnonzero(self._dof_state == FREE)])

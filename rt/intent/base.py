@@ -68,6 +68,8 @@ class IntentEstimate:
     travel_m     distance of the latest wrist sample from the first one
     reason       why ``running`` is None, or "ok"
     line_method  MTR-GIE: "two-plane" (eq. 5-8) or "pca" (degenerate-case fallback); "" otherwise
+    confidence   how sure the estimator is of ``running`` (0..1: a posterior), or None when it
+                 has no such measure (MTR-GIE); the controller pre-shapes on it
     """
 
     running: str | None = None
@@ -80,12 +82,13 @@ class IntentEstimate:
     travel_m: float = 0.0
     reason: str = TOO_FEW_POINTS
     line_method: str = ""
+    confidence: float | None = None
 
     def copy(self) -> IntentEstimate:
         return IntentEstimate(
             self.running, self.committed, self.committed_t, self.line_point.copy(),
             self.line_dir.copy(), self.valid_line, self.n_points, self.travel_m,
-            self.reason, self.line_method,
+            self.reason, self.line_method, self.confidence,
         )
 
     def clear(self) -> None:
@@ -99,6 +102,7 @@ class IntentEstimate:
         self.travel_m = 0.0
         self.reason = TOO_FEW_POINTS
         self.line_method = ""
+        self.confidence = None
 
 
 class IntentEstimator(Protocol):

@@ -32,32 +32,34 @@ class HandLink:
 
     @classmethod
     def emulated_in_process(cls, hand_cfg: Any, angle_map: Any, seed: int = 0, clock: Any = None,
-                            timeout_s: float | None = None) -> HandLink:
+                            timeout_s: float | None = None, hand_model: str = "realistic") -> HandLink:
         """The emulator on a pty in this process. ``clock``: a simulated clock (lockstep):
-        the emulator's physics run on it and the bytes are not paced in real time."""
-        from firmware_bridge.emulator import EmulatorServer, HandModel
+        the emulator's physics run on it and the bytes are not paced in real time.
+        ``hand_model``: ``realistic`` (the RH56DFX as published) | ``ideal``."""
+        from firmware_bridge.emulator import EmulatorServer, HandModel, HandModelParams
 
         tmp = tempfile.mkdtemp(prefix="prosthand-hand-")
         link = Path(tmp) / "hand"
         hand_id = int(hand_cfg.id)
+        params = HandModelParams.named(hand_model)
         if clock is not None:
             def clock_s() -> float:
                 return clock.now_ns() * 1e-9
 
-            model = HandModel(clock=clock_s, hand_id=hand_id)
+            model = HandModel(params, clock=clock_s, hand_id=hand_id, seed=seed)
             server = EmulatorServer(model, link, protocol=hand_cfg.protocol, baud=int(hand_cfg.baud), hand_id=hand_id,
                                     faults=None, seed=seed, clock=clock_s, realtime_bytes=False)
         else:
-            model = HandModel(hand_id=hand_id)
+            model = HandModel(params, hand_id=hand_id, seed=seed)
             server = EmulatorServer(model, link, protocol=hand_cfg.protocol, baud=int(hand_cfg.baud), hand_id=hand_id,
                                     seed=seed)
         server.start()
         hand = _open_served(server, link, hand_cfg, angle_map, timeout_s)
-        return cls(hand, f"EMULATED RH56 (firmware_bridge.emulator, in process) on a pty, {hand_cfg.protocol} protocol",
-                   True, model, server, tmp)
+        return cls(hand, f"EMULATED RH56 ({hand_model}; firmware_bridge.emulator, in process) on a pty, "
+                   f"{hand_cfg.protocol} protocol", True, model, server, tmp)
 
     @classmethod
-    def emulated_process(cls, hand_cfg: Any, angle_map: Any, seed: int = 0) -> HandLink:
+    def emulated_process(cls, hand_cfg: Any, angle_map: Any, seed: int = 0, hand_model: str = "realistic") -> HandLink:
         """The emulator in its own process (``rt.rigs.sil_hand``): it never competes with the
         controller for the GIL, like a real hand's firmware."""
         from rt.rigs.sil_hand import HandProcess
@@ -65,10 +67,10 @@ class HandLink:
         tmp = tempfile.mkdtemp(prefix="prosthand-hand-")
         link = Path(tmp) / "hand"
         server = HandProcess(link, protocol=hand_cfg.protocol, baud=int(hand_cfg.baud), hand_id=int(hand_cfg.id),
-                             seed=seed).start()
+                             seed=seed, hand_model=hand_model).start()
         hand = _open_served(server, link, hand_cfg, angle_map, None)
-        return cls(hand, f"EMULATED RH56 (firmware_bridge.emulator, own process) on a pty, {hand_cfg.protocol} protocol",
-                   True, server.model, server, tmp)
+        return cls(hand, f"EMULATED RH56 ({hand_model}; firmware_bridge.emulator, own process) on a pty, "
+                   f"{hand_cfg.protocol} protocol", True, server.model, server, tmp)
 
     @classmethod
     def configured(cls, hand_cfg: Any, angle_map: Any, source: str = "<config>") -> HandLink:

@@ -111,7 +111,6 @@ class SilRig(Rig):
         self.spec: Any = None  # the current trial's rt.sim.world.TrialSpec
         self._fb = HandFeedback()
         self._state_fb = HandFeedback()
-        self._n_per_unit = np.asarray(self.angle_map.force_n_per_unit, dtype=float)
 
     # ---------------------------------------------------------------- life cycle
     def open(self) -> None:
@@ -121,10 +120,12 @@ class SilRig(Rig):
         if self.clock.simulated:
             # lockstep: the emulator's physics run on the session's SimClock, so it stays in process
             self.link = HandLink.emulated_in_process(hand_cfg, self.angle_map, seed=self.seed, clock=self.clock,
-                                                     timeout_s=max(float(hand_cfg.timeout_s), 0.5))
+                                                     timeout_s=max(float(hand_cfg.timeout_s), 0.5),
+                                                     hand_model=str(self.cfg.sim.hand_model))
         else:
             # real time: the emulated hand in its own process, like real hardware (rt.rigs.sil_hand)
-            self.link = HandLink.emulated_process(hand_cfg, self.angle_map, seed=self.seed)
+            self.link = HandLink.emulated_process(hand_cfg, self.angle_map, seed=self.seed,
+                                                  hand_model=str(self.cfg.sim.hand_model))
         self.hand = self.link.hand
         self.model = self.link.model
         if hasattr(self.model, "state_source"):
@@ -201,7 +202,8 @@ class SilRig(Rig):
         io.feedback(self._state_fb)
         if self._state_fb.t_ns < 0:
             return np.full(6, 1000.0), np.zeros(6)
-        return self.angle_map.to_raw_float(self._state_fb.angles_rad, clip=True), self._state_fb.forces_n / self._n_per_unit
+        return (self.angle_map.to_raw_float(self._state_fb.angles_rad, clip=True),
+                self.angle_map.force_raw(self._state_fb.forces_n))
 
     def loop_start_ns(self, ring: Any, period_ns: int) -> int:
         """The camera's grid: ``lead_ns`` after a capture time, two periods ahead."""
@@ -212,7 +214,9 @@ class SilRig(Rig):
 
     # ---------------------------------------------------------------- trials
     def new_scene(self, index: int) -> TrialScene:
-        spec = self.world.new_trial(index, self.world_time_s())
+        # the previous trial's object out of the emulated hand at once (a stale contact would
+        # stop the fingers of the next reach on a phantom object)
+        spec = self.world.new_trial(index, self.world_time_s(), hand_model=self.model)
         self.spec = spec
         return TrialScene(index=index, intended=spec.intended_class, layout=spec.layout, spacing_m=spec.spacing_m,
                           objects=[{"id": o.id, "class": o.class_name} for o in spec.objects])

@@ -35,10 +35,11 @@ def child_main(argv: list[str] | None = None) -> int:  # pragma: no cover - runs
     ap.add_argument("--baud", type=int, default=115200)
     ap.add_argument("--hand-id", type=int, default=1)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--hand-model", default="realistic", choices=("realistic", "ideal"))
     args = ap.parse_args(argv)
-    from firmware_bridge.emulator import EmulatorServer, HandModel
+    from firmware_bridge.emulator import EmulatorServer, HandModel, HandModelParams
 
-    model = HandModel(hand_id=args.hand_id)
+    model = HandModel(HandModelParams.named(args.hand_model), hand_id=args.hand_id, seed=args.seed)
     server = EmulatorServer(model, args.link, protocol=args.protocol, baud=args.baud, hand_id=args.hand_id,
                             faults=None, seed=args.seed)
     try:
@@ -119,9 +120,10 @@ class ModelProxy:
 
 class HandProcess:
     def __init__(self, link: str | Path, protocol: str = "native", baud: int = 115200, hand_id: int = 1,
-                 seed: int = 0, start_timeout_s: float = 30.0) -> None:
+                 seed: int = 0, start_timeout_s: float = 30.0, hand_model: str = "realistic") -> None:
         self.cmd = [sys.executable, "-m", "rt.rigs.sil_hand", "--link", str(link), "--protocol", protocol,
-                    "--baud", str(int(baud)), "--hand-id", str(int(hand_id)), "--seed", str(int(seed))]
+                    "--baud", str(int(baud)), "--hand-id", str(int(hand_id)), "--seed", str(int(seed)),
+                    "--hand-model", hand_model]
         self.start_timeout_s = start_timeout_s
         self._proc: subprocess.Popen | None = None
         self.model: ModelProxy | None = None

@@ -54,6 +54,7 @@ KIND_CODE = {k: i for i, k in enumerate(KINDS)}
 
 class HandLike(Protocol):
     def set_angles_rad(self, a6: np.ndarray) -> Any: ...
+    def set_speeds_raw(self, r6: np.ndarray) -> Any: ...
     def read_angles_rad(self) -> np.ndarray: ...
     def read_forces_n(self) -> np.ndarray: ...
     def read_status(self) -> Any: ...
@@ -71,6 +72,9 @@ class HandCommand:
     seq: int = 0
     kind: str = "track"
     frame: int = -1
+    # SPEED_SET per DOF (int [6]) to write before the angles when it differs from what the
+    # hand runs at (two-stage closing); None: leave the hand's speeds as they are
+    speeds_raw: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KIND_CODE:
@@ -193,6 +197,8 @@ class HandIO:
         self._fb_status_due = False
         self.last_written_seq = -1
         self.last_written: HandCommand | None = None
+        self._speeds_sent = np.full(6, -1, dtype=np.int64)  # SPEED_SET last written (-1: unknown)
+        self.speed_writes = 0
         self.first_write_boottime_s: float | None = None  # CLOCK_BOOTTIME of the first write
         # preallocated logs
         cap = int(log_capacity)
@@ -294,6 +300,7 @@ class HandIO:
             if not self.faulted and self.consecutive_errors >= self.fault_after:
                 self.faulted = True
                 self.faults += 1
+                self._speeds_sent[:] = -1  # unknown after a fault: written again with the next command
                 self.events.log(self.clock.now_ns(), "hand.bus_fault", consecutive_errors=self.consecutive_errors)
         with self._lock:
             self._fb.faulted = self.faulted
@@ -306,6 +313,11 @@ class HandIO:
                 self.events.log(now, "hand.stale_dropped", cmd.frame, age_ms=round((now - cmd.frame_time_ns) * 1e-6, 3))
             return True
         try:
+            sp = cmd.speeds_raw
+            if sp is not None and np.any(sp != self._speeds_sent):
+                self.hand.set_speeds_raw(sp)
+                self._speeds_sent[:] = sp
+                self.speed_writes += 1
             self.hand.set_angles_rad(cmd.angles_rad)
         except HandValueError as exc:
             self.rejected += 1
@@ -440,6 +452,7 @@ class HandIO:
         out: dict[str, Any] = {
             "cycles": self.cycles,
             "writes": self.writes,
+            "speed_writes": self.speed_writes,
             "reads": self.r_count,
             "posted": self.mailbox.posted,
             "overwritten": self.mailbox.overwritten,

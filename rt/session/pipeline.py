@@ -114,7 +114,7 @@ class Pipeline:
             self.controller: Any = StaticMcSession(cfg.control, self.library, self.angle_map, events=events)
         else:
             self.controller = GraspController(cfg.control, self.library, self.angle_map, hand_side=cfg.intent.hand_side,
-                                              events=events)
+                                              events=events, hand_speed=int(cfg.hand.speed))
         self.ids = ObjectIds()
         self.gc = IdleCollector()
         self.notifier = Notifier()
@@ -141,9 +141,12 @@ class Pipeline:
         self.no_frame = 0
         self.est = None
         self.cmd_angles: np.ndarray | None = None
+        self.cmd_speeds: np.ndarray | None = None
         self.cmd_state = "INTENT"
         self._pool = np.zeros((4, 6))
+        self._speed_pool = np.zeros((4, 6), dtype=np.int64)
         self._pool_i = 0
+        self.full_speed = np.full(6, int(cfg.hand.speed), dtype=np.int64)  # safe poses open at the hand's speed
         self.seq = 0
         self.det_seen = -1
         self.trace = Trace(int(rate_hz * (opts.max_trial_s + opts.release_timeout_s + 10)))
@@ -363,14 +366,22 @@ class Pipeline:
                                    self.est, self.fb)
         self.cmd_state = cmd.state
         self.cmd_angles = cmd.angles_rad
+        self.cmd_speeds = getattr(cmd, "speeds_raw", None)
         for ev in cmd.events:
             self.trials.control_event(ev)
 
-    def _next_buffer(self, src: np.ndarray) -> np.ndarray:
-        buf = self._pool[self._pool_i]
-        self._pool_i = (self._pool_i + 1) % len(self._pool)
+    def _next_buffer(self, src: np.ndarray, speeds: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
+        """Copies of a command's angles and speeds into the next slot of a small pool (the
+        hand thread may still hold the previous command's arrays)."""
+        i = self._pool_i
+        self._pool_i = (i + 1) % len(self._pool)
+        buf = self._pool[i]
         buf[:] = src
-        return buf
+        if speeds is None:
+            return buf, None
+        sp = self._speed_pool[i]
+        sp[:] = speeds
+        return buf, sp
 
     def _st_command(self, ctx: Any) -> None:
         now = self.clock.now_ns()
@@ -380,8 +391,9 @@ class Pipeline:
                 self.hand_io.feedback(self.fb)
                 hold = self.fb.angles_rad if np.all(np.isfinite(self.fb.angles_rad)) else self.controller.semi_fist
                 self.seq += 1
-                self.hand_io.post(HandCommand(self._next_buffer(self.controller.limits.clip_into(hold, np.empty(6))),
-                                              now, now, self.seq, kind="safe_stop", frame=ctx.n))
+                angles, speeds = self._next_buffer(self.controller.limits.clip_into(hold, np.empty(6)), self.full_speed)
+                self.hand_io.post(HandCommand(angles, now, now, self.seq, kind="safe_stop", frame=ctx.n,
+                                              speeds_raw=speeds))
                 tr.outcome = "safe_stop"
                 self.events.log(now, "trial.safe_stop", ctx.n, trial=tr.index)
             return
@@ -390,7 +402,8 @@ class Pipeline:
         if not self.monitor.command_allowed(self.frame_ns, now, ctx.n):
             return
         self.seq += 1
-        self.hand_io.post(HandCommand(self._next_buffer(self.cmd_angles), self.frame_ns, now, self.seq, frame=ctx.n))
+        angles, speeds = self._next_buffer(self.cmd_angles, self.cmd_speeds)
+        self.hand_io.post(HandCommand(angles, self.frame_ns, now, self.seq, frame=ctx.n, speeds_raw=speeds))
 
     def _st_hand(self, ctx: Any) -> None:
         self.hand_io.cycle()

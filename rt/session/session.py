@@ -137,7 +137,10 @@ class Session:
             rig.attach(pipe.hand_io)
             hand = rig.hand
             hand.set_speeds_raw([int(self.cfg.hand.speed)] * 6)
-            hand.set_force_limits_raw([int(self.cfg.hand.force_limit)] * 6)
+            # FORCE_SET: the grip target through the calibration (control.force_set_from_target),
+            # else hand.force_limit
+            limits = getattr(pipe.controller, "force_limits_raw", None)
+            hand.set_force_limits_raw(limits if limits is not None else [int(self.cfg.hand.force_limit)] * 6)
             # --- self-test (models, camera, hand ping): failures go to stderr / the journal
             selftest = run_selftest(rig.selftest_checks())
             if not selftest.ok:
@@ -238,8 +241,8 @@ class Session:
     def _open_hand(self, pipe: Pipeline, timeout_s: float) -> None:
         now = self.clock.now_ns()
         pipe.seq += 1
-        ok = pipe.hand_io.send_and_wait(HandCommand(pipe.controller.open_pose.copy(), now, now, pipe.seq, kind="safe_open"),
-                                        timeout_s=timeout_s)
+        ok = pipe.hand_io.send_and_wait(HandCommand(pipe.controller.open_pose.copy(), now, now, pipe.seq, kind="safe_open",
+                                                    speeds_raw=pipe.full_speed.copy()), timeout_s=timeout_s)
         pipe.events.log(self.clock.now_ns(), "hand.safe_open", written=ok)
         if self.fast:
             self._wait_hand(pipe, 0.6)  # let the emulated hand arrive (simulated time)

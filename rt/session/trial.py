@@ -59,6 +59,9 @@ class TrialRecord:
     frames: int = 0
     grasp_samples: int = 0
     locked_dofs: list[int] = field(default_factory=list)
+    # grip force read back over the trial, over the DOFs locked on the object (null: none locked)
+    peak_force_n: float | None = None
+    force_overshoot_pct: float | None = None  # (peak - control.force_threshold_n) / threshold x 100
     t_start_ns: int = 0
     t_end_ns: int = 0
 
@@ -372,6 +375,14 @@ class TrialFlow:
         n = t.n
         trace = TrialTrace(label=f"trial {tr.index}", intended=tr.intended, committed=tr.decided)
         score_trial(tr, t, trace)
+        if tr.locked_dofs:
+            from rt.control.grip import grip_force_stats
+
+            ts, _, forces = p.hand_io.readbacks(since_ns=tr.t_start_ns)
+            locked = np.zeros(6, dtype=bool)
+            locked[tr.locked_dofs] = True
+            g = grip_force_stats(forces[ts <= tr.t_end_ns], locked, float(p.cfg.control.force_threshold_n))
+            tr.peak_force_n, tr.force_overshoot_pct = g["peak_force_n"], g["force_overshoot_pct"]
         if self._commit_frame_t is not None and n:
             tr.decision_time_s = round(self._commit_frame_t - t.t_s[0], 4)
             # DoC at the decision (paper eq. 16), from the rig's ground truth where it has one
