@@ -64,6 +64,22 @@ def _vec(n: int, lo: float | None = None, hi: float | None = None) -> Callable[[
 
 NUM = (int, float)
 
+
+def _input_hw(v: Any) -> str | None:
+    if len(v) == 0:
+        return None
+    if len(v) != 2 or any(isinstance(x, bool) or not isinstance(x, int) for x in v):
+        return "must be [] or two integers [height, width]"
+    if any(x < 64 or x > 1280 or x % 32 for x in v):
+        return "height and width must be multiples of 32 in 64..1280"
+    return None
+
+
+def _cpu_ids(v: Any) -> str | None:
+    if any(isinstance(x, bool) or not isinstance(x, int) or x < 0 for x in v):
+        return "must hold CPU ids (integers >= 0)"
+    return None
+
 SCHEMA: dict[str, dict[str, Key]] = {
     "camera": {
         "source": Key(str, "auto", "auto | realsense | bag | folder | sim", _choice("auto", "realsense", "bag", "folder", "sim")),
@@ -80,7 +96,19 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "detector_classes": Key(str, "", "class-name file; empty = from the manifest"),
         "score_threshold": Key(NUM, 0.3, "detector score threshold", _range(0.0, 1.0)),
         "iou_threshold": Key(NUM, 0.45, "NMS IoU threshold", _range(0.0, 1.0)),
-        "threads": Key(int, 2, "onnxruntime intra-op threads", _range(1, 64)),
+        "threads": Key(int, 2, "onnxruntime intra-op threads (hand models; the detector too when detector_threads = 0)", _range(1, 64)),
+        "detector_threads": Key(int, 1, "onnxruntime intra-op threads of the object detector; 1 = the whole run on the "
+                                "detector's own thread, none on the loop's core; 0 = models.threads", _range(0, 64)),
+        "detector_input_hw": Key(list, [], "detector input [height, width] (px, multiples of 32) for a model with "
+                                 "free height/width (the shipped NanoDet-g); [] = the model's manifest input_hw "
+                                 "(shipped: [256, 320]) or its fixed size", _input_hw),
+        "detector_spinning": Key(bool, False, "let idle onnxruntime threads of the detector spin (burns the core "
+                                 "the control loop needs; off)"),
+        "detector_cpus": Key(list, [], "CPU ids of the detector: its onnxruntime pool threads (detector_threads >= 2) "
+                             "and the worker thread that calls Detector.pin_calling_thread(); [] = leave", _cpu_ids),
+        "detector_graph_cache": Key(str, "auto", "folder of onnxruntime-optimised detector graphs saved at the first "
+                                    "start and loaded later (skips graph optimisation); auto = "
+                                    "$XDG_CACHE_HOME/prosthand/ort; empty = optimise at every start"),
         "detector_rate_hz": Key(NUM, 5.0, "object detector worker rate", _range(0.1, 90.0)),
     },
     "hand": {

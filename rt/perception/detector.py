@@ -33,6 +33,7 @@ from rt.perception.models import (
 )
 from rt.perception.nms import nms_class_aware
 from rt.perception.onnx_session import OnnxSession
+from rt.perception.ort_graph_cache import resolve_dir
 
 # rgb: feed RGB instead of BGR; scale: multiply 0..255 pixel values; pad: letterbox fill;
 # position: where the resized image sits on the canvas.
@@ -54,6 +55,21 @@ def _manifest_name_of(path: Path) -> str | None:
             if (MODELS_DIR / entry["file"]).resolve() == target:
                 return name
     return None
+
+
+def _declared_input_shape(path: Path) -> list[int | str | None]:
+    """The first input's declared shape (symbolic dimensions as their names), read by an
+    unoptimised onnxruntime session (a model without a manifest entry only)."""
+    import onnxruntime as ort
+
+    opts = ort.SessionOptions()
+    opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_DISABLE_ALL
+    opts.log_severity_level = 3
+    try:
+        sess = ort.InferenceSession(str(path), sess_options=opts, providers=["CPUExecutionProvider"])
+    except Exception as exc:  # onnxruntime raises its own exception types
+        raise ModelError(f"{path}: onnxruntime cannot load the model: {exc}") from None
+    return list(sess.get_inputs()[0].shape)
 
 
 @dataclass(frozen=True)
@@ -79,6 +95,11 @@ class Detector:
         iou_threshold: float = 0.45,
         threads: int = 2,
         max_detections: int = 100,
+        input_hw: tuple[int, int] | list[int] | None = None,
+        spinning: bool = False,
+        cpus: list[int] | tuple[int, ...] | None = None,
+        graph_cache: str | os.PathLike[str] | None = None,
+        optimization: str = "all",
     ) -> None:
         entry: dict[str, Any] = {}
         if is_plain_path(model):
@@ -102,7 +123,11 @@ class Detector:
         self.score_threshold = float(score_threshold)
         self.iou_threshold = float(iou_threshold)
         self.max_detections = int(max_detections)
-        self.session = OnnxSession(path, threads=threads)
+        self.cpus = tuple(int(c) for c in (cpus or ()))
+        self.session = self._open_session(
+            path, entry, input_hw, threads=threads, spinning=spinning, thread_affinity=self.cpus,
+            graph_cache=graph_cache, optimization=optimization,
+        )
         if len(self.session.output_names) != 1:
             raise ModelError(
                 f"{path}: a {fmt} detector must have one output, got {self.session.output_names}"
@@ -112,6 +137,11 @@ class Detector:
         if len(shape) != 4 or (shape[1] != 3 and shape[3] != 3):
             raise ModelError(f"{path}: detector input must be [1, 3, H, W] or [1, H, W, 3], got {list(shape)}")
         self.input_hw = (shape[2], shape[3]) if shape[1] == 3 else (shape[1], shape[2])
+        if input_hw is not None and tuple(int(v) for v in input_hw) != self.input_hw:
+            raise ModelError(
+                f"{path}: the model's input is fixed at {self.input_hw[0]}x{self.input_hw[1]}; "
+                f"input_hw {list(input_hw)} does not fit it (only a model with free height/width takes any size)"
+            )
 
         same_format = entry.get("head") == self.head_format
         pre = dict(PREPROCESS[self.head_format])
@@ -130,6 +160,37 @@ class Detector:
         if len(names) != n_cls:
             raise ModelError(f"{path}: the model has {n_cls} classes but {len(names)} class names were given")
         self.class_names = names
+
+    @staticmethod
+    def _open_session(
+        path: Path, entry: dict[str, Any], input_hw: tuple[int, int] | list[int] | None, **kwargs: Any
+    ) -> OnnxSession:
+        """The session, with the input's free height/width (if any) fixed to ``input_hw`` (else
+        the manifest's ``input_hw``) through onnxruntime's free-dimension overrides."""
+        hw = input_hw if input_hw else entry.get("input_hw")
+        if hw is not None:
+            if len(hw) != 2 or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in hw):
+                raise ModelError(f"{path}: input_hw must be two positive integers [height, width], got {list(hw)}")
+            hw = (int(hw[0]), int(hw[1]))
+        inputs = entry.get("inputs") or []
+        declared = inputs[0].get("shape") if inputs and isinstance(inputs[0], dict) else None
+        if declared is None and hw is not None:  # no manifest entry: the file's own declaration
+            declared = _declared_input_shape(path)
+        dims: dict[str, int] = {}
+        if hw is not None and declared is not None and len(declared) == 4:
+            hw_axes = (2, 3) if declared[1] == 3 else (1, 2)
+            for axis, value in zip(hw_axes, hw, strict=True):
+                if isinstance(declared[axis], str):
+                    dims[declared[axis]] = value
+        return OnnxSession(path, warmup=1, dims=dims or None, **kwargs)
+
+    def pin_calling_thread(self) -> bool:
+        """Pin the thread that calls this to ``cpus`` (the detector worker calls it once at its
+        start; with ``threads`` = 1 the whole ONNX run happens on that thread). False when
+        ``cpus`` is empty or the platform cannot pin threads."""
+        from rt.perception.affinity import pin_current_thread
+
+        return pin_current_thread(self.cpus)
 
     @staticmethod
     def _class_names(
@@ -152,7 +213,11 @@ class Detector:
             class_names=models_cfg.detector_classes or None,
             score_threshold=models_cfg.score_threshold,
             iou_threshold=models_cfg.iou_threshold,
-            threads=models_cfg.threads,
+            threads=models_cfg.detector_threads or models_cfg.threads,
+            input_hw=models_cfg.detector_input_hw or None,
+            spinning=models_cfg.detector_spinning,
+            cpus=models_cfg.detector_cpus,
+            graph_cache=resolve_dir(models_cfg.detector_graph_cache),
         )
 
     def detect(self, bgr: np.ndarray) -> list[Detection]:

@@ -35,7 +35,9 @@ def sha256_file(path: str | os.PathLike[str]) -> str:
     return h.hexdigest()
 
 
-def _cached_sha256(path: Path) -> str:
+def cached_sha256(path: str | os.PathLike[str]) -> str:
+    """``sha256_file`` remembered per (path, size, mtime) for the rest of the process."""
+    path = Path(path)
     st = path.stat()
     key = (str(path.resolve()), st.st_size, st.st_mtime_ns)
     digest = _hash_cache.get(key)
@@ -99,7 +101,7 @@ def verify_file(path: Path, expected_sha256: str) -> Path:
     """Return ``path`` if it exists and hashes to ``expected_sha256``; ModelError otherwise."""
     if not path.is_file():
         raise ModelError(f"model file missing: {path} (expected sha256 {expected_sha256})")
-    actual = _cached_sha256(path)
+    actual = cached_sha256(path)
     if actual != expected_sha256.lower():
         raise ModelError(
             f"model file {path} does not match its manifest: expected sha256 "

@@ -14,7 +14,8 @@ rebind the attribute.
 from __future__ import annotations
 
 import os
-from collections.abc import Mapping, Sequence
+import threading
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -57,16 +58,54 @@ def _dtype(type_str: str, model: Path, name: str) -> type[np.generic]:
         raise ModelError(f"{model}: tensor {name!r} has unsupported type {type_str}") from None
 
 
+OPTIMIZATION_LEVELS: dict[str, ort.GraphOptimizationLevel] = {
+    "disable": ort.GraphOptimizationLevel.ORT_DISABLE_ALL,
+    "basic": ort.GraphOptimizationLevel.ORT_ENABLE_BASIC,
+    "extended": ort.GraphOptimizationLevel.ORT_ENABLE_EXTENDED,
+    "all": ort.GraphOptimizationLevel.ORT_ENABLE_ALL,
+}
+EXECUTION_MODES = {"sequential": ort.ExecutionMode.ORT_SEQUENTIAL, "parallel": ort.ExecutionMode.ORT_PARALLEL}
+
+
+def affinity_string(cpus: Sequence[int], threads: int) -> str:
+    """onnxruntime's ``session.intra_op_thread_affinities`` for ``threads`` intra-op threads:
+    the ``threads - 1`` pool threads (the calling thread is the first intra-op thread and is
+    not pinned by onnxruntime) get one CPU each, taken from ``cpus`` in turn, written
+    1-based as onnxruntime wants (``"2;1"``)."""
+    ids = [int(c) for c in cpus]
+    if not ids or threads < 2:
+        return ""
+    if any(c < 0 for c in ids):
+        raise ModelError(f"thread affinity CPU ids must be >= 0, got {ids}")
+    return ";".join(str(ids[i % len(ids)] + 1) for i in range(threads - 1))
+
+
 class OnnxSession:
     """An onnxruntime CPU session with fixed shapes and preallocated, IO-bound buffers.
 
     Args:
         path: an ``.onnx`` file, or a name in ``models_onnx/manifest.toml``.
-        threads: intra-op threads (``[models] threads`` in the config).
+        threads: intra-op threads (``[models] threads``). 1 = the whole run happens on the
+            calling thread, no pool thread exists.
         warmup: runs at construction (on zeros) so the first real call is not slow.
         input_shapes: shapes for inputs whose model shape has symbolic dimensions
             other than a leading batch dimension (which is fixed to 1).
-        spinning: let idle onnxruntime threads spin (lower latency, burns CPU while idle).
+        spinning: let idle onnxruntime threads spin (lower latency, burns CPU while idle;
+            off whenever a real-time loop shares the cores).
+        inter_op_threads: threads across independent nodes (only with ``execution_mode``
+            ``parallel``).
+        execution_mode: ``sequential`` | ``parallel``.
+        optimization: graph optimisation level ``disable`` | ``basic`` | ``extended`` | ``all``.
+        thread_affinity: CPU ids (0-based, as ``os.sched_setaffinity``) for the intra-op
+            pool threads, one CPU each in turn; None/empty = onnxruntime's default. The
+            calling thread keeps its own affinity.
+        dims: free-dimension overrides by name (``{"height": 256, "width": 320}``): symbolic
+            dimensions fixed before optimisation; the buffers take the same sizes.
+        graph_cache: folder of saved optimised graphs (``rt.perception.ort_graph_cache``);
+            None = optimise at every creation.
+        dynamic_block_base: onnxruntime ``session.dynamic_block_base`` (0 = off): smaller,
+            dynamically claimed work blocks, which helps when one intra-op thread shares
+            its core with another busy thread.
     """
 
     def __init__(
@@ -76,26 +115,56 @@ class OnnxSession:
         warmup: int = 1,
         input_shapes: Mapping[str, Sequence[int]] | None = None,
         spinning: bool = False,
+        *,
+        inter_op_threads: int = 1,
+        execution_mode: str = "sequential",
+        optimization: str = "all",
+        thread_affinity: Sequence[int] | None = None,
+        dims: Mapping[str, int] | None = None,
+        graph_cache: str | os.PathLike[str] | None = None,
+        dynamic_block_base: int = 0,
     ) -> None:
         if threads < 1:
             raise ModelError(f"threads must be >= 1, got {threads}")
+        if inter_op_threads < 1:
+            raise ModelError(f"inter_op_threads must be >= 1, got {inter_op_threads}")
+        if optimization not in OPTIMIZATION_LEVELS:
+            raise ModelError(f"optimization must be one of {', '.join(OPTIMIZATION_LEVELS)}, got {optimization!r}")
+        if execution_mode not in EXECUTION_MODES:
+            raise ModelError(f"execution_mode must be one of {', '.join(EXECUTION_MODES)}, got {execution_mode!r}")
         self.path = _resolve(path)
         self.threads = int(threads)
-        opts = ort.SessionOptions()
-        opts.intra_op_num_threads = self.threads
-        opts.inter_op_num_threads = 1
-        opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
-        opts.graph_optimization_level = ort.GraphOptimizationLevel.ORT_ENABLE_ALL
-        opts.log_severity_level = 3
-        spin = "1" if spinning else "0"
-        opts.add_session_config_entry("session.intra_op.allow_spinning", spin)
-        opts.add_session_config_entry("session.inter_op.allow_spinning", spin)
-        try:
-            self.session = ort.InferenceSession(
-                str(self.path), sess_options=opts, providers=["CPUExecutionProvider"]
-            )
-        except Exception as exc:  # onnxruntime raises its own exception types
-            raise ModelError(f"{self.path}: onnxruntime cannot load the model: {exc}") from None
+        self.spinning = bool(spinning)
+        self.optimization = optimization
+        self.dims = {str(k): int(v) for k, v in (dims or {}).items()}
+        for k, v in self.dims.items():
+            if v < 1:
+                raise ModelError(f"{self.path}: dimension {k!r} must be >= 1, got {v}")
+        affinity = affinity_string(thread_affinity or [], self.threads)
+
+        def options(level: str) -> ort.SessionOptions:
+            opts = ort.SessionOptions()
+            opts.intra_op_num_threads = self.threads
+            opts.inter_op_num_threads = int(inter_op_threads)
+            opts.execution_mode = EXECUTION_MODES[execution_mode]
+            opts.graph_optimization_level = OPTIMIZATION_LEVELS[level]
+            opts.log_severity_level = 3
+            spin = "1" if spinning else "0"
+            opts.add_session_config_entry("session.intra_op.allow_spinning", spin)
+            opts.add_session_config_entry("session.inter_op.allow_spinning", spin)
+            if affinity:
+                opts.add_session_config_entry("session.intra_op_thread_affinities", affinity)
+            if dynamic_block_base > 0:
+                opts.add_session_config_entry("session.dynamic_block_base", str(int(dynamic_block_base)))
+            for name, value in self.dims.items():
+                opts.add_free_dimension_override_by_name(name, value)
+            return opts
+
+        # graph_source: "model" (optimised now), "saved" (optimised now and written to the
+        # cache), "cache" (an optimised graph loaded from the cache)
+        self.graph_source = "model"
+        self.cached_graph: Path | None = None
+        self.session = self._open(options, graph_cache)
 
         shapes = dict(input_shapes or {})
         self.inputs: dict[str, np.ndarray] = {}
@@ -139,6 +208,45 @@ class OnnxSession:
         for _ in range(max(0, int(warmup))):
             self.run()
 
+    def _create(self, model: Path, opts: ort.SessionOptions) -> ort.InferenceSession:
+        try:
+            return ort.InferenceSession(str(model), sess_options=opts, providers=["CPUExecutionProvider"])
+        except Exception as exc:  # onnxruntime raises its own exception types
+            raise ModelError(f"{model}: onnxruntime cannot load the model: {exc}") from None
+
+    def _open(
+        self, options: Callable[[str], ort.SessionOptions], graph_cache: str | os.PathLike[str] | None
+    ) -> ort.InferenceSession:
+        """A session on the model, through the optimised-graph cache when one is given."""
+        if graph_cache is None or os.fspath(graph_cache) == "" or self.optimization == "disable":
+            return self._create(self.path, options(self.optimization))
+        from rt.perception.ort_graph_cache import cached_graph_path
+
+        folder = Path(graph_cache)
+        target = cached_graph_path(folder, self.path, self.optimization, self.dims)
+        self.cached_graph = target
+        if target.is_file():
+            try:
+                session = self._create(target, options("disable"))  # already optimised
+                self.graph_source = "cache"
+                return session
+            except ModelError:
+                target.unlink(missing_ok=True)  # unreadable or stale: rebuild it below
+        opts = options(self.optimization)
+        tmp = target.with_name(f"{target.stem}.{os.getpid()}.{threading.get_ident()}.tmp")
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            opts.optimized_model_filepath = str(tmp)
+        except OSError:
+            return self._create(self.path, opts)  # no writable cache: optimise every time
+        session = self._create(self.path, opts)
+        try:
+            os.replace(tmp, target)
+            self.graph_source = "saved"
+        except OSError:
+            tmp.unlink(missing_ok=True)
+        return session
+
     def _fixed_shape(
         self, name: str, model_shape: Sequence[int | str | None], given: Sequence[int] | None
     ) -> tuple[int, ...]:
@@ -156,12 +264,14 @@ class OnnxSession:
         for axis, d in enumerate(model_shape):
             if isinstance(d, int) and d > 0:
                 out.append(d)
+            elif isinstance(d, str) and d in self.dims:
+                out.append(self.dims[d])
             elif axis == 0:
                 out.append(1)  # symbolic batch dimension -> 1
             else:
                 raise ModelError(
                     f"{self.path}: input {name!r} has a symbolic dimension {d!r} at axis {axis} "
-                    f"(model shape {list(model_shape)}); pass input_shapes={{{name!r}: [...]}}"
+                    f"(model shape {list(model_shape)}); pass input_shapes={{{name!r}: [...]}} or dims={{{d!r}: N}}"
                 )
         return tuple(out)
 
@@ -174,3 +284,11 @@ class OnnxSession:
         ins = {k: list(v.shape) for k, v in self.inputs.items()}
         outs = {k: list(v.shape) for k, v in self.outputs.items()}
         return f"OnnxSession({self.path.name}, threads={self.threads}, inputs={ins}, outputs={outs})"
+
+    def describe(self) -> dict[str, object]:
+        """The settings this session runs with (for benchmark tables and reports)."""
+        return {
+            "model": self.path.name, "threads": self.threads, "spinning": self.spinning,
+            "optimization": self.optimization, "dims": dict(self.dims), "graph_source": self.graph_source,
+            "input_shape": list(self.input_shape),
+        }
