@@ -1,0 +1,80 @@
+"""The detector path of one frame: detections -> 3D objects, usable before numba has compiled.
+
+``DetectorPath(detector, estimator, jit_ready)`` is the function the detector worker runs
+on a frame: ``Detector.detect`` on the colour image, then the object estimator on each
+box with the aligned depth, giving ``(class_name, position [3], size [3])`` per object
+(camera frame, m; private copies). ``jit_ready()`` says whether the estimator's numba
+kernels are compiled (or in the cache): until it first says True (an empty numba cache at
+start-up, while the warm-up children compile), each object is estimated by the estimator's
+plain numpy reference (``ObjectEstimator.estimate_reference``: the same steps; measured
+~16 ms an object on this machine against ~0.5 ms compiled, on the detector thread, not
+the loop's), so the first detection does not wait for the compile. Once True it stays True
+and only the compiled kernels are used. ``jit_ready=None`` means compiled from the start.
+
+With a ``BoxTracker`` (``tracker=``) every result also updates it at the frame's time
+(``time_of(frame)``, default ``frame.timestamp_s``), positions included, so the loop can
+``predict`` between detector runs (``rt.perception.box_tracker``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from rt.perception.box_tracker import BoxTracker
+from rt.perception.detector import Detector
+from rt.perception.objects import ObjectEstimator
+
+
+class DetectorPath:
+    def __init__(
+        self,
+        detector: Detector,
+        estimator: ObjectEstimator | None = None,
+        jit_ready: Callable[[], bool] | None = None,
+        tracker: BoxTracker | None = None,
+        time_of: Callable[[Any], float] | None = None,
+    ) -> None:
+        self.detector = detector
+        self.estimator = estimator if estimator is not None else ObjectEstimator()
+        self._jit_ready = jit_ready
+        self.jit = jit_ready is None
+        self.tracker = tracker
+        self.time_of = time_of if time_of is not None else (lambda frame: float(frame.timestamp_s))
+        self.reference_frames = 0  # frames estimated with the numpy reference
+        self.last_detections: list = []
+        m = tracker.max_tracks if tracker is not None else 0
+        self._positions = np.full((max(m, 1), 3), np.nan)
+
+    def uses_jit(self) -> bool:
+        """Whether the compiled kernels are used (asks ``jit_ready`` until it says True)."""
+        if not self.jit and self._jit_ready is not None and self._jit_ready():
+            self.jit = True
+        return self.jit
+
+    def __call__(self, frame: Any) -> list[tuple[str, np.ndarray, np.ndarray]]:
+        dets = self.detector.detect(frame.color)
+        self.last_detections = dets
+        jit = self.uses_jit()
+        if not jit:
+            self.reference_frames += 1
+        out: list[tuple[str, np.ndarray, np.ndarray]] = []
+        track = self.tracker is not None
+        if track and len(dets) > self._positions.shape[0]:
+            self._positions = np.full((len(dets), 3), np.nan)
+        for k, det in enumerate(dets):
+            if jit:
+                est = self.estimator.estimate(frame.depth, frame.intrinsics, det.box)
+                found = None if est is None else (est.position.copy(), est.size.copy())
+            else:
+                ref = self.estimator.estimate_reference(frame.depth, frame.intrinsics, det.box)
+                found = None if ref is None else (np.array(ref[0], float), np.array(ref[1], float))
+            if track:
+                self._positions[k] = found[0] if found is not None else np.nan
+            if found is not None:
+                out.append((det.class_name, found[0], found[1]))
+        if self.tracker is not None:
+            self.tracker.update(dets, self.time_of(frame), self._positions[: len(dets)])
+        return out
