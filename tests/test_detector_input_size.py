@@ -160,3 +160,17 @@ def test_agreement_figures() -> None:
     assert fig["mean_abs_score_diff"] == pytest.approx(0.4)
     assert np.isnan(Agreement().figures()["recall"])
     assert expected_found({"a": {"cup", "apple"}}, {"a": test}) == (1, 2)
+
+
+def test_cli_detect_input_size(capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from rt.cli import main
+
+    img = str(shared_path("coco", "000000002592.jpg"))
+    assert main(["detect", "--json", "--input-size", "320x416", img]) == 0
+    assert "cup" in {d["class"] for d in json.loads(capsys.readouterr().out)[img]}
+    assert main(["detect", "--json", "--input-size", "250x320", img]) == 1
+    assert "multiples of 32" in capsys.readouterr().err
+    assert main(["detect", "--json", "--input-size", "big", img]) == 1
+    assert "HEIGHTxWIDTH" in capsys.readouterr().err

@@ -69,3 +69,18 @@ def test_results_are_private_copies_and_tracker_gets_positions() -> None:
     tracker.predict(0.1)
     np.testing.assert_allclose(tracker.pred_positions[0], second[0][1], atol=1e-3)
     np.testing.assert_allclose(tracker.pred_boxes[0], BOX, atol=1e-6)
+
+
+def test_a_callable_of_the_frame_is_a_detector_too() -> None:
+    seen = []
+
+    def detections(frame: _Frame) -> list[Detection]:
+        seen.append(frame.timestamp_s)
+        return [Detection(41, "cup", 0.9, BOX)]
+
+    path = DetectorPath(detections)
+    assert [c for c, _, _ in path(_scene(0.5))] == ["cup"] and seen == [0.5]
+    import pytest
+
+    with pytest.raises(TypeError, match="detect"):
+        DetectorPath(42)  # type: ignore[arg-type]

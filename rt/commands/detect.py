@@ -17,8 +17,8 @@ DESCRIPTION = (
     '{"<image path>": [{"class": name, "score": s, "box": [x1, y1, x2, y2]}, ...], ...}: '
     "boxes in pixels of the original image (x right, y down, x1 < x2, y1 < y2), best score "
     "first, after class-aware NMS. Without --model the shipped COCO detector "
-    "(models_onnx/manifest.toml entry 'detector', NanoDet-g 416) is used, with its format and "
-    "classes from the manifest."
+    "(models_onnx/manifest.toml entry 'detector', NanoDet-g, input 256x320 unless --input-size "
+    "says otherwise) is used, with its format and classes from the manifest."
 )
 
 
@@ -37,6 +37,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--score-threshold", type=float, default=0.3, help="minimum score (default 0.3)")
     p.add_argument("--iou-threshold", type=float, default=0.45, help="NMS IoU threshold (default 0.45)")
     p.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads (default 2)")
+    p.add_argument("--input-size", default=None, metavar="HxW",
+                   help="model input height x width for a model with a free input size, multiples of 32 "
+                        "(default: the manifest's input_hw, 256x320 for the shipped detector)")
     p.add_argument("--json", action="store_true", help="print JSON (the only output format; accepted for clarity)")
     p.set_defaults(func=_run)
 
@@ -53,12 +56,25 @@ def read_image(path: str) -> np.ndarray:
     return img
 
 
+def parse_input_size(text: str) -> tuple[int, int]:
+    """``"256x320"`` -> (256, 320); InputError naming the option otherwise."""
+    parts = text.lower().split("x")
+    try:
+        h, w = (int(p) for p in parts)
+    except ValueError:
+        raise InputError(f"--input-size {text!r}: expected HEIGHTxWIDTH, e.g. 256x320") from None
+    if h < 32 or w < 32 or h % 32 or w % 32:
+        raise InputError(f"--input-size {text!r}: height and width must be multiples of 32")
+    return h, w
+
+
 def _run(args: argparse.Namespace) -> int:
     from rt.perception.detector import Detector
 
     for name, v in (("--score-threshold", args.score_threshold), ("--iou-threshold", args.iou_threshold)):
         if not 0.0 <= v <= 1.0:
             raise InputError(f"{name} must be in 0..1, got {v}")
+    input_hw = parse_input_size(args.input_size) if args.input_size else None
     images = {path: read_image(path) for path in args.images}  # fail before loading the model
     det = Detector(
         model=args.model,
@@ -67,6 +83,7 @@ def _run(args: argparse.Namespace) -> int:
         score_threshold=args.score_threshold,
         iou_threshold=args.iou_threshold,
         threads=args.threads,
+        input_hw=input_hw,
     )
     out = {path: [d.as_json() for d in det.detect(img)] for path, img in images.items()}
     print(json.dumps(out))

@@ -1,7 +1,8 @@
 """The detector path of one frame: detections -> 3D objects, usable before numba has compiled.
 
 ``DetectorPath(detector, estimator, jit_ready)`` is the function the detector worker runs
-on a frame: ``Detector.detect`` on the colour image, then the object estimator on each
+on a frame: ``Detector.detect`` on the colour image (or, for the SIL's simulated detector,
+any ``detections(frame)`` callable given instead), then the object estimator on each
 box with the aligned depth, giving ``(class_name, position [3], size [3])`` per object
 (camera frame, m; private copies). ``jit_ready()`` says whether the estimator's numba
 kernels are compiled (or in the cache): until it first says True (an empty numba cache at
@@ -18,7 +19,7 @@ With a ``BoxTracker`` (``tracker=``) every result also updates it at the frame's
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -31,20 +32,31 @@ from rt.perception.objects import ObjectEstimator
 class DetectorPath:
     def __init__(
         self,
-        detector: Detector,
+        detector: Detector | Callable[[Any], Sequence[Any]],
         estimator: ObjectEstimator | None = None,
         jit_ready: Callable[[], bool] | None = None,
         tracker: BoxTracker | None = None,
         time_of: Callable[[Any], float] | None = None,
     ) -> None:
         self.detector = detector
+        if isinstance(detector, Detector) or hasattr(detector, "detect"):
+            det = detector
+
+            def detections(frame: Any) -> Sequence[Any]:
+                return det.detect(frame.color)  # type: ignore[union-attr]
+
+            self._detections: Callable[[Any], Sequence[Any]] = detections
+        elif callable(detector):
+            self._detections = detector
+        else:
+            raise TypeError(f"detector must have detect(bgr) or be a callable of a frame, got {type(detector).__name__}")
         self.estimator = estimator if estimator is not None else ObjectEstimator()
         self._jit_ready = jit_ready
         self.jit = jit_ready is None
         self.tracker = tracker
         self.time_of = time_of if time_of is not None else (lambda frame: float(frame.timestamp_s))
         self.reference_frames = 0  # frames estimated with the numpy reference
-        self.last_detections: list = []
+        self.last_detections: Sequence[Any] = []
         m = tracker.max_tracks if tracker is not None else 0
         self._positions = np.full((max(m, 1), 3), np.nan)
 
@@ -55,7 +67,7 @@ class DetectorPath:
         return self.jit
 
     def __call__(self, frame: Any) -> list[tuple[str, np.ndarray, np.ndarray]]:
-        dets = self.detector.detect(frame.color)
+        dets = self._detections(frame)
         self.last_detections = dets
         jit = self.uses_jit()
         if not jit:
