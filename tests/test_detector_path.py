@@ -84,3 +84,19 @@ def test_a_callable_of_the_frame_is_a_detector_too() -> None:
 
     with pytest.raises(TypeError, match="detect"):
         DetectorPath(42)  # type: ignore[arg-type]
+
+
+def test_defer_jit_after_construction() -> None:
+    path = DetectorPath(_FixedDetector(BOX))
+    assert path.jit
+    calls = []
+
+    def ready() -> bool:
+        calls.append(1)
+        return len(calls) >= 2
+
+    path.defer_jit(ready)
+    path(_scene(0.0))
+    assert path.reference_frames == 1 and not path.jit
+    path(_scene(0.1))
+    assert path.jit and path.reference_frames == 1

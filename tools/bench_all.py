@@ -18,6 +18,8 @@ TOOLS = Path(__file__).resolve().parent
 ORDER = [
     ("bench_bridge.py", []),
     ("bench_models.py", []),
+    ("bench_tracker.py", []),
+    ("bench_detector_coldstart.py", ["--repeats", "1"]),
     ("bench_hand.py", []),
     ("bench_kernels.py", []),
     ("bench_gesture.py", []),

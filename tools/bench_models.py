@@ -149,7 +149,7 @@ def detector_configs(args: argparse.Namespace) -> None:
     if args.json is not None:
         def summary(t: dict) -> dict:
             out = {}
-            for k in ("alone_run", "alone", "busy", "loop90", "loop90_proc"):
+            for k in ("alone_cpu", "alone_run", "alone", "busy", "loop90", "loop90_proc"):
                 v = t.get(k, [])
                 out[k] = {"p50_ms": db.pct(v, 50) * 1e3, "p99_ms": db.pct(v, 99) * 1e3, "n": len(v)}
             out["loop"] = t.get("loop", [])

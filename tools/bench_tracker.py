@@ -2,9 +2,10 @@
 camera, and cost per call.
 
 Real images, synthetic motion: each COCO image of ``../shared/data/coco`` is scaled to
-960 x 720 and a 640 x 480 window moves over it like a head camera in a look-around
-(sinusoids, 0.5 Hz horizontally with 160 px amplitude = up to 500 px/s, about 75 deg/s at
-the D455's fx = 385 px; 0.3 Hz vertically, 60 px). The detector (the default
+960 x 720 and a 640 x 480 window moves over it like a head camera looking around: each
+second 0.5 s still, then a 160 px turn in 0.5 s (raised cosine, up to 500 px/s, about
+75 deg/s at the D455's fx = 385 px), alternating left and right, with a slow vertical
+drift (0.3 Hz, 30 px). The detector (the default
 configuration) runs on the real crop of every ``90 / detector_hz``-th frame of a 90 Hz
 sequence (2 s). The true box of an object on frame k is its box on the whole image
 (the same detector, reference 320 x 416) moved by the window offset, which is exact
@@ -46,8 +47,15 @@ WIN = (640, 480)
 
 
 def offset(t: float) -> tuple[float, float]:
-    ax, ay = (BIG[0] - WIN[0]) / 2, (BIG[1] - WIN[1]) / 4
-    return ax + ax * np.sin(2 * np.pi * 0.5 * t), ay + ay * np.sin(2 * np.pi * 0.3 * t + 1.0)
+    """Window offset (px) at ``t``: each second the head holds still for 0.5 s, then turns
+    by 160 px in 0.5 s (raised cosine, peak 500 px/s), alternating left and right; a slow
+    vertical drift (0.3 Hz, 30 px) on top."""
+    k, u = int(t // 1.0), t % 1.0
+    left, right = 80.0, 240.0
+    a, b = (left, right) if k % 2 == 0 else (right, left)
+    x = a if u < 0.5 else a + (b - a) * 0.5 * (1.0 - np.cos(np.pi * (u - 0.5) / 0.5))
+    y = (BIG[1] - WIN[1]) / 2 + 30.0 * np.sin(2 * np.pi * 0.3 * t)
+    return float(x), float(y)
 
 
 def crop(img: np.ndarray, t: float) -> tuple[np.ndarray, float, float]:
@@ -131,13 +139,13 @@ def cost(runs: int = 2000) -> tuple[float, float, float, float]:
     return q(up, 50), q(up, 99), q(pr, 50), q(pr, 99)
 
 
-GRID = [(a, b) for a in (0.5, 0.7, 0.9, 1.0) for b in (0.1, 0.3, 0.5, 0.8)]
+GRID = [(a, b) for a in (0.5, 0.7, 0.85, 1.0) for b in (0.3, 0.5, 0.8, 1.0, 1.2, 1.5)]
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--detector-hz", type=float, default=15.0)
-    ap.add_argument("--seconds", type=float, default=2.0)
+    ap.add_argument("--seconds", type=float, default=3.0)
     ap.add_argument("--quick", action="store_true", help="fewer images (first 8)")
     args = ap.parse_args(argv)
     u50, u99, p50, p99 = cost()
@@ -160,10 +168,11 @@ def main(argv: list[str] | None = None) -> int:
     def score(fold: list[dict], tracker: BoxTracker | None) -> list[float]:
         return [x for s in fold for x in evaluate(s, every, tracker, names)]
 
-    print(f"\nReal COCO images, synthetic look-around (up to 500 px/s), detector at {RATE / every:.1f} Hz, "
+    print(f"\nReal COCO images, synthetic look-around (holds and 500 px/s turns), detector at {RATE / every:.1f} Hz, "
           f"loop at {RATE:g} Hz:")
     print(f"  hold last detection: {summary(score(seqs, None))}")
-    print(f"  tracker, defaults (alpha 0.7, beta 0.3): {summary(score(seqs, BoxTracker()))}")
+    d = BoxTracker()
+    print(f"  tracker, defaults (alpha {d.alpha:g}, beta {d.beta:g}): {summary(score(seqs, d))}")
     held_out = []
     for i, (tune, test) in enumerate((folds, folds[::-1])):
         best = max(GRID, key=lambda ab: statistics.mean(score(tune, BoxTracker(alpha=ab[0], beta=ab[1]))))

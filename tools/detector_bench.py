@@ -175,16 +175,26 @@ def pin_self(cpus: set[int] | None) -> None:
         os.sched_setaffinity(0, cpus if cpus else set(range(os.cpu_count() or 1)))
 
 
-def time_round_robin(fns: list[Callable[[], object]], runs: int, warmup: int = 3) -> list[list[float]]:
+def time_round_robin(
+    fns: list[Callable[[], object]], runs: int, warmup: int = 3, cpu: list[list[float]] | None = None
+) -> list[list[float]]:
+    """Wall time (s) of each call, interleaved; with ``cpu`` also the process CPU time of
+    each call (all threads of this process: the work a run puts on the cores, which other
+    processes sharing the machine barely change, unlike the wall time)."""
     for fn in fns:
         for _ in range(warmup):
             fn()
     out: list[list[float]] = [[] for _ in fns]
+    if cpu is not None:
+        cpu[:] = [[] for _ in fns]
     for _ in range(runs):
         for k, fn in enumerate(fns):
+            c0 = time.process_time()
             t0 = time.perf_counter()
             fn()
             out[k].append(time.perf_counter() - t0)
+            if cpu is not None:
+                cpu[k].append(time.process_time() - c0)
     return out
 
 
@@ -253,15 +263,17 @@ def run_conditions(
     detect_fns: list[Callable[[], object]] = [lambda d=d: d.detect(img) for d in dets]
     run_fns: list[Callable[[], object]] = [d.session.run for d in dets]
     res: dict[str, dict[str, Any]] = {
-        c.label: {"alone": [], "alone_run": [], "busy": [], "loop90": [], "loop": [], "loop90_proc": [], "loop_proc": []}
+        c.label: {"alone": [], "alone_cpu": [], "alone_run": [], "busy": [], "loop90": [], "loop": [], "loop90_proc": [], "loop_proc": []}
         for c in configs
     }
     baseline: list[dict[str, float]] = []
     for rep in range(repeats):
         progress(f"repeat {rep + 1}/{repeats}: alone")
         pin_self(None)
-        for k, t in enumerate(time_round_robin(detect_fns, runs)):
+        cpu: list[list[float]] = []
+        for k, t in enumerate(time_round_robin(detect_fns, runs, cpu=cpu)):
             res[configs[k].label]["alone"] += t
+            res[configs[k].label]["alone_cpu"] += cpu[k]
         for k, t in enumerate(time_round_robin(run_fns, runs)):
             res[configs[k].label]["alone_run"] += t
         progress(f"repeat {rep + 1}/{repeats}: busy competitor on CPU 0")
@@ -373,10 +385,10 @@ def table(
         return f"{pct(v, q) * 1e3:6.1f}"
 
     lines = [
-        "| configuration | alone ONNX p50/p99 | alone detect p50/p99 | busy CPU0 detect p50/p99 | beside loop90 detect p50/p99 "
+        "| configuration | detect CPU ms p50 | alone ONNX p50/p99 | alone detect p50/p99 | busy CPU0 detect p50/p99 | beside loop90 detect p50/p99 "
         "| loop90 p99 ms / over budget | detector process: detect p50/p99, loop90 p99 / over "
         "| COCO recall / conf. / precision / IoU | README pairs | vs YOLOX conf. |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for c in configs:
         t = timing.get(c.label, {})
@@ -400,7 +412,7 @@ def table(
         readme = f"{g['readme_found']}/{g['readme_total']}" if g else "n/a"
         vy = f"{g['vs_yolox_recall_confident']:.2f}" if g and "vs_yolox_recall_confident" in g else "n/a"
         lines.append(
-            f"| {c.label} | {ms(t.get('alone_run', []), 50)} / {ms(t.get('alone_run', []), 99)} "
+            f"| {c.label} | {ms(t.get('alone_cpu', []), 50)} | {ms(t.get('alone_run', []), 50)} / {ms(t.get('alone_run', []), 99)} "
             f"| {ms(t.get('alone', []), 50)} / {ms(t.get('alone', []), 99)} "
             f"| {ms(t.get('busy', []), 50)} / {ms(t.get('busy', []), 99)} "
             f"| {ms(t.get('loop90', []), 50)} / {ms(t.get('loop90', []), 99)} "
@@ -409,7 +421,7 @@ def table(
     base = timing.get("_loop_alone", {}).get("loop", [])
     if base:
         lines.append(
-            f"| (loop90 with no detector) | | | | | {statistics.median([b['p99_ms'] for b in base]):5.2f} / "
+            f"| (loop90 with no detector) | | | | | | {statistics.median([b['p99_ms'] for b in base]):5.2f} / "
             f"{sum(b['over_budget'] for b in base)} of {sum(b['ticks'] for b in base)} | | | | |"
         )
     return lines

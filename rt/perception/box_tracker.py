@@ -6,7 +6,9 @@ takes each detector result (at the capture time ``t`` of the frame it ran on);
 
 Per track: the box ``x1, y1, x2, y2`` (px) and, when the caller gives one, the object's
 camera-frame position (m), each with a velocity, filtered by an alpha-beta filter
-(``r = measured - predicted``; ``value = predicted + alpha r``; ``velocity += beta r / dt``).
+(``r = measured - predicted``; ``value = predicted + alpha r``; ``velocity += beta r / dt``;
+the defaults alpha 0.85, beta 1.0 were chosen by 2-fold cross-validation over the COCO
+images of ``tools/bench_tracker.py``: beta 1 is the velocity of the last two detections).
 Association, best-scoring detection first: a detection takes the free track of its class
 whose predicted box overlaps it most, with IoU >= ``iou_min`` and, when both have a
 position, a depth (z) difference <= ``depth_gate_m``. A detection with no track starts one
@@ -49,8 +51,8 @@ class BoxTracker:
         iou_min: float = 0.3,
         depth_gate_m: float = 0.15,
         max_age_s: float = 0.5,
-        alpha: float = 0.7,
-        beta: float = 0.3,
+        alpha: float = 0.85,
+        beta: float = 1.0,
         max_extrapolate_s: float = 0.2,
         max_speed_px_s: float = 3000.0,
     ) -> None:

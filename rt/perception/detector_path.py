@@ -60,6 +60,12 @@ class DetectorPath:
         m = tracker.max_tracks if tracker is not None else 0
         self._positions = np.full((max(m, 1), 3), np.nan)
 
+    def defer_jit(self, jit_ready: Callable[[], bool]) -> None:
+        """Use the numpy reference from now on until ``jit_ready()`` says True (a cold start
+        found after construction: the session hands it ``DeferredDetectorPath.ready``)."""
+        self._jit_ready = jit_ready
+        self.jit = False
+
     def uses_jit(self) -> bool:
         """Whether the compiled kernels are used (asks ``jit_ready`` until it says True)."""
         if not self.jit and self._jit_ready is not None and self._jit_ready():
