@@ -130,3 +130,18 @@ def test_thread_options_run_and_bad_values_are_refused(tmp_path: Path) -> None:
     ):
         with pytest.raises(ModelError, match=message):
             OnnxSession(path, threads=1, **{"dims": {"height": 8, "width": 8}, **kwargs})
+
+
+def test_graph_cache_keeps_a_few_graphs_per_model(tmp_path: Path) -> None:
+    import os
+
+    path = _conv_model(tmp_path / "m.onnx")
+    cache = tmp_path / "cache"
+    made = []
+    for i, h in enumerate((8, 16, 24, 32, 40, 48)):
+        s = OnnxSession(path, threads=1, dims={"height": h, "width": 8}, graph_cache=cache)
+        assert s.cached_graph is not None
+        os.utime(s.cached_graph, (1000 + i, 1000 + i))  # distinct ages
+        made.append(s.cached_graph)
+    left = sorted(cache.glob("m-*.onnx"))
+    assert len(left) == ort_graph_cache.KEEP_PER_MODEL and made[-1] in left and made[0] not in left

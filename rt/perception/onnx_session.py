@@ -245,6 +245,10 @@ class OnnxSession:
             self.graph_source = "saved"
         except OSError:
             tmp.unlink(missing_ok=True)
+            return session
+        from rt.perception.ort_graph_cache import prune
+
+        prune(folder, self.path, target)
         return session
 
     def _fixed_shape(

@@ -11,7 +11,9 @@ version, the optimisation level, the free-dimension overrides and this CPU's mod
 and feature flags. A file with another key is never read; a file that fails to load is
 deleted and rebuilt. Files are written to a temporary name and renamed (atomic), so two
 processes starting together never read half a file. Nothing is downloaded: the cache only
-ever holds graphs this machine produced from the shipped models.
+ever holds graphs this machine produced from the shipped models. At most
+``KEEP_PER_MODEL`` graphs of one model are kept (15 MB each for the detector): saving a new
+one deletes the oldest.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ import onnxruntime as ort
 from rt.perception.models import cached_sha256
 
 AUTO = "auto"
+KEEP_PER_MODEL = 4  # saved graphs kept per source model (sizes, onnxruntime versions); oldest go
 
 
 def default_dir() -> Path:
@@ -75,3 +78,17 @@ def cache_key(model: Path, optimization: str, dims: Mapping[str, int] | None = N
 def cached_graph_path(folder: Path, model: Path, optimization: str, dims: Mapping[str, int] | None = None) -> Path:
     """Where the optimised graph of ``model`` with these settings lives in ``folder``."""
     return folder / f"{model.stem}-{cache_key(model, optimization, dims)}.onnx"
+
+
+def prune(folder: Path, model: Path, keep: Path, limit: int = KEEP_PER_MODEL) -> list[Path]:
+    """Delete the oldest saved graphs of ``model`` beyond ``limit`` (never ``keep``); the
+    deleted paths. A graph that cannot be deleted is left."""
+    files = sorted(folder.glob(f"{model.stem}-*.onnx"), key=lambda p: p.stat().st_mtime, reverse=True)
+    gone = []
+    for p in [f for f in files if f != keep][max(0, limit - 1):]:
+        try:
+            p.unlink()
+            gone.append(p)
+        except OSError:
+            pass
+    return gone
