@@ -174,3 +174,41 @@ def test_cli_detect_input_size(capsys: pytest.CaptureFixture[str]) -> None:
     assert "multiples of 32" in capsys.readouterr().err
     assert main(["detect", "--json", "--input-size", "big", img]) == 1
     assert "HEIGHTxWIDTH" in capsys.readouterr().err
+
+
+README_PAIRS = {
+    "000000001503": {"mouse"},
+    "000000002149": {"apple"},
+    "000000002592": {"cup"},
+    "000000005600": {"bowl"},
+    "000000007574": {"bottle"},
+    "000000003845": {"cup", "carrot"},
+}
+
+
+def test_int8_detector_agrees_with_the_float_one_on_real_images() -> None:
+    """detector_int8 (Conv int8, SIL-calibrated) against the float detector at the same size
+    on the 20 shared COCO images: the README objects, and the float detector's confident
+    detections found with the same class and IoU >= 0.5."""
+    import glob
+
+    f32 = Detector("detector", threads=1)
+    q = Detector("detector_int8", threads=1)
+    assert q.input_hw == f32.input_hw == (256, 320) and q.head_format == "nanodet"
+    images = {Path(p).stem: cv2.imread(p) for p in sorted(glob.glob(str(shared_path("coco") / "*.jpg")))}
+    assert len(images) == 20
+    ref = {k: f32.detect(v) for k, v in images.items()}
+    test = {k: q.detect(v) for k, v in images.items()}
+    assert expected_found(README_PAIRS, test) == (7, 7)
+    fig = agreement(ref, test)
+    assert fig["recall_confident"] >= 0.85 and fig["mean_iou"] >= 0.8 and fig["precision"] >= 0.7, fig
+
+
+def test_int8_provenance_points_at_the_shipped_float_model() -> None:
+    from rt.perception.models import model_path as mp
+    from rt.perception.models import sha256_file
+
+    entry = model_entry("detector_int8")
+    assert entry["source"]["derived_from"] == "detector"
+    assert entry["source"]["derived_from_sha256"] == model_entry("detector")["sha256"] == sha256_file(mp("detector"))
+    assert entry["converter"]["op_types"] == ["Conv"] and mp("detector_int8").stat().st_size < 5 * 1024 * 1024

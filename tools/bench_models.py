@@ -156,7 +156,7 @@ def detector_configs(args: argparse.Namespace) -> None:
             out["loop_proc"] = t.get("loop_proc", [])
             return out
 
-        rows = {c.label: {"config": {"input_hw": list(c.input_hw), "threads": c.threads, "spinning": c.spinning,
+        rows = {c.label: {"config": {"model": c.model, "input_hw": list(c.input_hw), "threads": c.threads, "spinning": c.spinning,
                                      "optimization": c.optimization, "graph_cache": c.graph_cache},
                           "timing": summary(timing.get(c.label, {})), "coco": coco.get(c.label, {})} for c in configs}
         rows["_loop_alone"] = timing.get("_loop_alone", {})

@@ -70,13 +70,14 @@ class Config:
     spinning: bool = False
     optimization: str = "all"
     graph_cache: bool = False
+    model: str = "detector"
     extra: dict[str, Any] = field(default_factory=dict)
 
     def detector(self, cache_dir: Path | None = None) -> Any:
         from rt.perception.detector import Detector
 
         det = Detector(
-            "detector", input_hw=self.input_hw, threads=self.threads, spinning=self.spinning,
+            self.model, input_hw=self.input_hw, threads=self.threads, spinning=self.spinning,
             optimization=self.optimization, graph_cache=cache_dir if self.graph_cache else None,
         )
         return det
@@ -93,8 +94,10 @@ CONFIGS = [
     Config("256x320 t1 extended", (256, 320), optimization="extended"),
     Config("224x288 t1", (224, 288)),
     Config("192x256 t1", (192, 256)),
+    Config("int8 256x320 t1", (256, 320), model="detector_int8"),
+    Config("int8 320x416 t1", (320, 416), model="detector_int8"),
 ]
-QUICK = [REFERENCE, CONFIGS[1], CONFIGS[4], CONFIGS[5], CONFIGS[7]]
+QUICK = [REFERENCE, CONFIGS[1], CONFIGS[4], CONFIGS[5], CONFIGS[7], CONFIGS[9]]
 
 
 def pct(values: list[float], q: float) -> float:
@@ -337,9 +340,9 @@ def coco_agreement(configs: list[Config]) -> dict[str, dict[str, Any]]:
     ref = run(REFERENCE.detector())
     yolox = run(Detector(YOLOX, "yolox")) if YOLOX.exists() else None
     out: dict[str, dict[str, Any]] = {}
-    done: dict[tuple[tuple[int, int], str], dict[str, Any]] = {}
+    done: dict[tuple[str, tuple[int, int], str], dict[str, Any]] = {}
     for c in configs:
-        key = (c.input_hw, c.optimization)
+        key = (c.model, c.input_hw, c.optimization)
         if key not in done:
             test = run(c.detector())
             fig = agreement(ref, test)
@@ -355,20 +358,19 @@ def coco_agreement(configs: list[Config]) -> dict[str, dict[str, Any]]:
 
 
 def output_spread(configs: list[Config]) -> float:
-    """Max abs difference of the raw output between configurations of the same input size
-    (threads, spinning, cache change nothing but summation order)."""
+    """Max abs difference of the raw output between configurations of the same model and
+    input size (threads, spinning, cache change nothing but summation order)."""
     rng = np.random.default_rng(0)
-    by_hw: dict[tuple[int, int], list[np.ndarray]] = {}
+    by_hw: dict[tuple[str, tuple[int, int]], list[np.ndarray]] = {}
     for c in configs:
         if c.optimization != "all":
             continue
+        key = (c.model, c.input_hw)
         det = c.detector()
-        x = rng.uniform(0, 255, det.session.input.shape).astype(np.float32) if c.input_hw not in by_hw else None
-        if x is None:
-            x = by_hw[c.input_hw][0]
+        x = rng.uniform(0, 255, det.session.input.shape).astype(np.float32) if key not in by_hw else by_hw[key][0]
         det.session.input[...] = x
         out = det.session.run()[det.session.output_names[0]].copy()
-        by_hw.setdefault(c.input_hw, [x]).append(out)
+        by_hw.setdefault(key, [x]).append(out)
     worst = 0.0
     for arrays in by_hw.values():
         outs = arrays[1:]

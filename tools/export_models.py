@@ -13,6 +13,9 @@ Run in the converter environment (tensorflow-cpu, tf2onnx, onnx, onnxruntime; np
     .venv-export/bin/pip install tensorflow-cpu==2.22.0 tf2onnx==1.17.0 onnx onnxruntime numpy
     .venv-export/bin/python tools/export_models.py            # all exporters
     .venv-export/bin/python tools/export_models.py --only nanodet
+    .venv/bin/python tools/export_models.py --only nanodet_int8   # needs only the project's venv
+
+An exporter may set ``REQUIRES`` (module names it imports; default ``("tf2onnx",)``).
 """
 
 from __future__ import annotations
@@ -119,16 +122,20 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         print(f"export_models: unknown exporter(s) {unknown}; known: {list(mods)}", file=sys.stderr)
         return 2
-    if importlib.util.find_spec("tf2onnx") is None:
-        print("export_models: tf2onnx is not installed in this interpreter; run it with .venv-export/bin/python "
-              "(see the docstring)", file=sys.stderr)
+    selected = args.only or list(mods)
+    # an exporter's REQUIRES names the modules it imports (default: the converter, tf2onnx)
+    needed = sorted({r for stem in selected for r in getattr(mods[stem], "REQUIRES", ("tf2onnx",))})
+    missing = [r for r in needed if importlib.util.find_spec(r) is None]
+    if missing:
+        print(f"export_models: {', '.join(missing)} not installed in this interpreter; run it with "
+              ".venv-export/bin/python (see the docstring)", file=sys.stderr)
         return 2
     out: Path = args.out
     manifest = out / "manifest.toml"
     models: dict[str, dict[str, Any]] = {}
     if manifest.exists():
         models = dict(tomllib.loads(manifest.read_text(encoding="utf-8")).get("models", {}))
-    for stem in args.only or list(mods):
+    for stem in selected:
         print(f"export_models: {stem} ...", flush=True)
         for entry in mods[stem].export(out):
             entry = dict(entry)
