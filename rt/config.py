@@ -91,7 +91,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "timeout_s": Key(NUM, 1.0, "frame wait timeout (s)", _range(0.01, 10.0)),
     },
     "models": {
-        "detector": Key(str, "detector", "manifest name or .onnx path of the object detector"),
+        "detector": Key(str, "detector_int8", "manifest name or .onnx path of the object detector: detector_int8 "
+                        "(NanoDet-g, int8 convolutions, 320x416) or detector (the float NanoDet-g, 256x320)"),
         "detector_format": Key(str, "auto", "head format; auto = from the manifest"),
         "detector_classes": Key(str, "", "class-name file; empty = from the manifest"),
         "score_threshold": Key(NUM, 0.3, "detector score threshold", _range(0.0, 1.0)),
@@ -100,8 +101,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "detector_threads": Key(int, 1, "onnxruntime intra-op threads of the object detector; 1 = the whole run on the "
                                 "detector's own thread, none on the loop's core; 0 = models.threads", _range(0, 64)),
         "detector_input_hw": Key(list, [], "detector input [height, width] (px, multiples of 32) for a model with "
-                                 "free height/width (the shipped NanoDet-g); [] = the model's manifest input_hw "
-                                 "(shipped: [256, 320]) or its fixed size", _input_hw),
+                                 "free height/width (the shipped NanoDet-g models); [] = the model's manifest input_hw "
+                                 "(detector_int8: [320, 416], detector: [256, 320]) or its fixed size", _input_hw),
         "detector_spinning": Key(bool, False, "let idle onnxruntime threads of the detector spin (burns the core "
                                  "the control loop needs; off)"),
         "detector_cpus": Key(list, [], "CPU ids of the detector: its onnxruntime pool threads (detector_threads >= 2) "

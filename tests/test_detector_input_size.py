@@ -89,6 +89,7 @@ def test_plain_model_with_free_size_takes_input_hw(tmp_path: Path) -> None:
 
 def test_config_keys_validated() -> None:
     cfg = load_config().models
+    assert cfg.detector == "detector_int8"
     assert cfg.detector_threads == 1 and cfg.detector_input_hw == [] and cfg.detector_spinning is False
     assert cfg.detector_cpus == [] and cfg.detector_graph_cache == "auto"
     ok = load_config(overrides={"models": {"detector_input_hw": [224, 288], "detector_cpus": [1]}}).models
@@ -187,21 +188,21 @@ README_PAIRS = {
 
 
 def test_int8_detector_agrees_with_the_float_one_on_real_images() -> None:
-    """detector_int8 (Conv int8, SIL-calibrated) against the float detector at the same size
-    on the 20 shared COCO images: the README objects, and the float detector's confident
-    detections found with the same class and IoU >= 0.5."""
+    """detector_int8 (Conv int8, SIL-calibrated) at its default 320 x 416 against the float
+    detector at the same size on the 20 shared COCO images: the README objects, and the float
+    detector's confident detections found with the same class and IoU >= 0.5."""
     import glob
 
-    f32 = Detector("detector", threads=1)
+    f32 = Detector("detector", input_hw=(320, 416), threads=1)
     q = Detector("detector_int8", threads=1)
-    assert q.input_hw == f32.input_hw == (256, 320) and q.head_format == "nanodet"
+    assert q.input_hw == f32.input_hw == (320, 416) and q.head_format == "nanodet"
     images = {Path(p).stem: cv2.imread(p) for p in sorted(glob.glob(str(shared_path("coco") / "*.jpg")))}
     assert len(images) == 20
     ref = {k: f32.detect(v) for k, v in images.items()}
     test = {k: q.detect(v) for k, v in images.items()}
     assert expected_found(README_PAIRS, test) == (7, 7)
     fig = agreement(ref, test)
-    assert fig["recall_confident"] >= 0.85 and fig["mean_iou"] >= 0.8 and fig["precision"] >= 0.7, fig
+    assert fig["recall_confident"] >= 0.9 and fig["mean_iou"] >= 0.85 and fig["precision"] >= 0.8, fig
 
 
 def test_int8_provenance_points_at_the_shipped_float_model() -> None:

@@ -40,8 +40,10 @@ def test_manifest_entry_and_hash() -> None:
 def test_from_config_uses_manifest(shipped: Detector) -> None:
     assert shipped.head_format == "nanodet"
     assert len(shipped.class_names) == 80 and shipped.class_names[41] == "cup"
-    # defaults: [models] detector_threads = 1, detector_input_hw = [] -> the manifest's input_hw
-    assert shipped.session.threads == 1 and shipped.input_hw == tuple(model_entry("detector")["input_hw"]) == (256, 320)
+    # defaults: [models] detector = detector_int8, detector_threads = 1, detector_input_hw = []
+    # -> the manifest's input_hw
+    assert shipped.session.threads == 1 and shipped.input_hw == tuple(model_entry("detector_int8")["input_hw"]) == (320, 416)
+    assert shipped.path.name == "nanodet_g_int8.onnx"
 
 
 @pytest.mark.parametrize("image", sorted(EXPECTED))

@@ -6,7 +6,9 @@ Calibration: 10 frames of the project's SIL world (``rt.sim.world.SimWorld``, se
 trial = seed, t = 0.3 s and 1.2 s), letterboxed to 256 x 320 like the runtime does: made
 by the repository itself, deterministic, no data set needed, and never the COCO images
 the agreement is measured on. Min/max calibration (onnxruntime's default). The result
-keeps the free ``height`` / ``width`` of the source and runs at any multiple of 32.
+keeps the free ``height`` / ``width`` of the source and runs at any multiple of 32; its
+manifest ``input_hw`` is 320 x 416, where it costs what the float model costs at 256 x 320
+and agrees with the float model at 320 x 416 far better (docs/models.md).
 
 Needs the project's environment (numba for the SIL renderer, ``onnx`` and
 ``onnxruntime.quantization``): run ``.venv/bin/python tools/export_models.py --only
@@ -33,6 +35,7 @@ FILE = "nanodet_g_int8.onnx"
 SOURCE_NAME = "detector"
 SOURCE_FILE = "nanodet_g.onnx"
 CALIBRATION_HW = (256, 320)
+RUN_HW = (320, 416)  # manifest input_hw: the size it runs at by default (as cheap as the float model at 256 x 320)
 CALIBRATION = [(seed, t) for seed in range(5) for t in (0.3, 1.2)]
 REQUIRES = ("onnx", "onnxruntime")  # numba too, through the project's venv (see export)
 
@@ -127,7 +130,7 @@ def export(out_dir: str | Path) -> list[dict[str, Any]]:
         "license": base["license"],
         "classes": base["classes"],
         "inputs": base["inputs"],
-        "input_hw": list(CALIBRATION_HW),
+        "input_hw": list(RUN_HW),
         "outputs": base["outputs"],
         "notes": "NanoDet-g as `detector` with its Conv nodes quantised to int8 (QDQ, per-channel weights, uint8 "
         "activations, min/max calibration on 10 SIL renders at 256x320); same inputs, outputs and head",
