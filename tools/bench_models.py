@@ -134,7 +134,7 @@ def detector_configs(args: argparse.Namespace) -> None:
     coco = db.coco_agreement(configs)
     spread = db.output_spread(configs)
     with tempfile.TemporaryDirectory(prefix="ort-cache-") as cache:
-        db.Config("warm the cache", (256, 320), graph_cache=True).detector(Path(cache))
+        db.DEFAULT.detector(Path(cache))  # its optimised graph saved: the timed sessions load it
         timing = db.run_conditions(configs, args.detector_runs, args.repeats, progress, Path(cache),
                                    seconds=args.seconds, in_process_only=args.in_process_only)
     print()

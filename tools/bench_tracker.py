@@ -7,15 +7,17 @@ second 0.5 s still, then a 160 px turn in 0.5 s (raised cosine, up to 500 px/s, 
 75 deg/s at the D455's fx = 385 px), alternating left and right, with a slow vertical
 drift (0.3 Hz, 30 px). The detector (the default
 configuration) runs on the real crop of every ``90 / detector_hz``-th frame of a 90 Hz
-sequence (2 s). The true box of an object on frame k is its box on the whole image
-(the same detector, reference 320 x 416) moved by the window offset, which is exact
-for a pure translation; objects with score >= 0.5 whose true box stays inside the window
+sequence (3 s). The true box of an object on frame k is its box on the whole image
+(the float model, its input sized so that objects have the scale the detector sees on a
+crop) moved by the window offset, which is exact for a pure translation; objects with score >= 0.5 whose true box stays inside the window
 (and is not cut by it) count. Per 90 Hz frame, each true box is compared with
 
 - ``hold``: the last detection (what the loop has today between detector runs),
 - ``tracker``: ``BoxTracker.predict`` at the frame time,
 
-as the IoU with the same-class box nearest to it (0 when there is none). Tracker
+as the IoU with the same-class box nearest to it (0 when there is none). A second figure
+isolates the motion: the truth is the last detection itself moved with the window since
+its frame, so detector differences drop out. Tracker
 settings (``alpha``, ``beta``) are chosen on one half of the images and reported on the
 other half, both ways (2-fold cross-validation over images); the default ones are
 reported too.
@@ -116,6 +118,39 @@ def evaluate(seq: dict, every: int, tracker: BoxTracker | None, names: list[str]
     return ious
 
 
+def evaluate_motion(seq: dict, every: int, tracker: BoxTracker | None, names: list[str]) -> list[float]:
+    """Motion alone: the true box on frame k is the last detection moved by the window's
+    motion since its frame (exact; no detector differences); IoU with the method's box."""
+    ious = []
+    last: list[Detection] = []
+    k0 = 0
+    if tracker is not None:
+        tracker.clear()
+    for k in range(seq["frames"]):
+        t = k / RATE
+        if k in seq["runs"]:
+            last, k0 = seq["runs"][k], k
+            if tracker is not None:
+                tracker.update(last, t)
+        if k == k0:
+            continue
+        if tracker is not None:
+            n = tracker.predict(t)
+            cands = [(names[int(tracker.class_ids[i])], tuple(tracker.pred_boxes[i])) for i in range(n) if tracker.valid[i]]
+        else:
+            cands = [(d.class_name, d.box) for d in last]
+        (ox, oy), (px, py) = offset(t), offset(k0 / RATE)
+        dx, dy = ox - px, oy - py
+        for d in last:
+            if d.score < 0.5:
+                continue
+            x1, y1, x2, y2 = d.box[0] - dx, d.box[1] - dy, d.box[2] - dx, d.box[3] - dy
+            if x1 < 0 or y1 < 0 or x2 > WIN[0] or y2 > WIN[1]:
+                continue
+            ious.append(_nearest_iou((x1, y1, x2, y2), d.class_name, cands))
+    return ious
+
+
 def summary(ious: list[float]) -> str:
     a = np.asarray(ious)
     return f"mean IoU {a.mean():.3f}, IoU >= 0.5 {np.mean(a >= 0.5):.3f} ({len(a)} box-frames)"
@@ -156,8 +191,12 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     every = max(1, int(round(RATE / args.detector_hz)))
     det = Detector.from_config(__import__("rt.config", fromlist=["load_config"]).load_config().models)
-    ref = Detector("detector", input_hw=(320, 416), threads=2)
-    print(f"detector {det.input_hw[0]}x{det.input_hw[1]} every {every} frames of {RATE:g} Hz "
+    # truth: the float model on the whole image at the object scale the detector sees on a crop
+    s = min(det.input_hw[0] / WIN[1], det.input_hw[1] / WIN[0])
+    matched = (int(np.ceil(BIG[1] * s / 32) * 32), int(np.ceil(BIG[0] * s / 32) * 32))
+    ref = Detector("detector", input_hw=matched, threads=2)
+    print(f"detector {det.path.name} {det.input_hw[0]}x{det.input_hw[1]}, truth float {matched[0]}x{matched[1]} "
+          f"on {BIG[0]}x{BIG[1]}; every {every} frames of {RATE:g} Hz "
           f"({RATE / every:.1f} Hz), {args.seconds:g} s per image; running...", file=sys.stderr, flush=True)
     seqs = sequences(det, ref, args.seconds, every)
     if args.quick:
@@ -181,6 +220,10 @@ def main(argv: list[str] | None = None) -> int:
         print(f"  fold {i + 1}: tuned alpha {best[0]}, beta {best[1]} on {len(tune)} images; held-out: {summary(res)}")
         print(f"          hold last detection on the same held-out images: {summary(score(test, None))}")
     print(f"  tracker, tuned per fold, held-out overall: {summary(held_out)}")
+    motion = lambda tr: [x for q in seqs for x in evaluate_motion(q, every, tr, names)]  # noqa: E731
+    print("Motion alone (truth = the last detection moved with the window, frames between detector runs):")
+    print(f"  hold last detection: {summary(motion(None))}")
+    print(f"  tracker, defaults: {summary(motion(BoxTracker()))}")
     return 0
 
 

@@ -89,15 +89,16 @@ CONFIGS = [
     Config("320x416 t1", (320, 416)),
     Config("320x416 t2 spin", (320, 416), threads=2, spinning=True),
     Config("288x384 t1", (288, 384)),
-    Config("256x320 t1 (default)", (256, 320), graph_cache=True),
+    Config("256x320 t1", (256, 320)),
     Config("256x320 t2", (256, 320), threads=2),
     Config("256x320 t1 extended", (256, 320), optimization="extended"),
     Config("224x288 t1", (224, 288)),
     Config("192x256 t1", (192, 256)),
     Config("int8 256x320 t1", (256, 320), model="detector_int8"),
-    Config("int8 320x416 t1", (320, 416), model="detector_int8"),
+    Config("int8 320x416 t1 (default)", (320, 416), model="detector_int8", graph_cache=True),
 ]
-QUICK = [REFERENCE, CONFIGS[1], CONFIGS[4], CONFIGS[5], CONFIGS[7], CONFIGS[9]]
+DEFAULT = CONFIGS[-1]
+QUICK = [REFERENCE, CONFIGS[1], CONFIGS[4], CONFIGS[5], CONFIGS[9], DEFAULT]
 
 
 def pct(values: list[float], q: float) -> float:

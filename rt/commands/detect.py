@@ -9,23 +9,28 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from rt.config import SCHEMA
 from rt.errors import InputError
 from rt.perception.heads import FORMATS
+
+DEFAULT_MODEL = str(SCHEMA["models"]["detector"].default)
 
 DESCRIPTION = (
     "Run an ONNX object detector on each IMAGE and print one JSON object "
     '{"<image path>": [{"class": name, "score": s, "box": [x1, y1, x2, y2]}, ...], ...}: '
     "boxes in pixels of the original image (x right, y down, x1 < x2, y1 < y2), best score "
-    "first, after class-aware NMS. Without --model the shipped COCO detector "
-    "(models_onnx/manifest.toml entry 'detector', NanoDet-g, input 256x320 unless --input-size "
-    "says otherwise) is used, with its format and classes from the manifest."
+    "first, after class-aware NMS. Without --model the runtime's default COCO detector "
+    "(models_onnx/manifest.toml entry 'detector_int8', NanoDet-g with int8 convolutions, input "
+    "320x416 unless --input-size says otherwise) is used, with its format and classes from the manifest."
 )
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("detect", help="detect objects in images (JSON output)", description=DESCRIPTION)
     p.add_argument("images", nargs="+", metavar="IMAGE", help="image files (anything OpenCV reads)")
-    p.add_argument("--model", default="detector", help="manifest name or .onnx file (default: the shipped detector)")
+    p.add_argument("--model", default=DEFAULT_MODEL,
+                   help=f"manifest name or .onnx file (default: {DEFAULT_MODEL}, the runtime's [models] detector default; "
+                        "'detector' is the float NanoDet-g)")
     p.add_argument(
         "--format",
         dest="head_format",
@@ -39,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--threads", type=int, default=2, help="onnxruntime intra-op threads (default 2)")
     p.add_argument("--input-size", default=None, metavar="HxW",
                    help="model input height x width for a model with a free input size, multiples of 32 "
-                        "(default: the manifest's input_hw, 256x320 for the shipped detector)")
+                        "(default: the manifest's input_hw: 320x416 for detector_int8, 256x320 for detector)")
     p.add_argument("--json", action="store_true", help="print JSON (the only output format; accepted for clarity)")
     p.set_defaults(func=_run)
 
