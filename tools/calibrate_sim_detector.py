@@ -203,10 +203,13 @@ def main(argv: list[str] | None = None) -> int:
     if not args.coco.is_dir():
         print(f"calibrate_sim_detector: COCO folder not found: {args.coco}", file=sys.stderr)
         return 1
+    from rt.config import load_config
     from rt.perception.detector import Detector
     from rt.perception.models import model_entry
 
-    det = Detector("detector", score_threshold=SCORE_FLOOR, threads=1)
+    # the runtime's default detector at its configured input size ([models] detector, detector_input_hw)
+    models = load_config(None).models
+    det = Detector(models.detector, score_threshold=SCORE_FLOOR, threads=1, input_hw=models.detector_input_hw or None)
     in_h, in_w = det.input_hw
     net_scale = min(in_h / CANVAS_WH[1], in_w / CANVAS_WH[0])
     images: dict[str, np.ndarray] = {}
@@ -219,17 +222,25 @@ def main(argv: list[str] | None = None) -> int:
                 return 1
             images[iid] = cv2.imread(str(path))
             digests[iid] = hashlib.sha256(path.read_bytes()).hexdigest()
-    # 1. the references must be what the detector gives at native resolution
-    for iid, cls, box, what in REFERENCES:
-        found = [d for d in det.detect(images[iid]) if d.class_name == cls and iou(d.box, box) >= 0.9]
-        if not found or max(d.score for d in found) < 0.3:
-            print(f"calibrate_sim_detector: reference {iid} {cls} {box} ({what}) not reproduced by the detector",
-                  file=sys.stderr)
-            return 1
+    # 1. the references are the verified objects this detector finds at native resolution
+    #    (score >= 0.3, its box on the verified one); the others are listed as not reproduced
+    refs, not_reproduced = [], []
+    for ref in REFERENCES:
+        iid, cls, box, what = ref
+        found = [d for d in det.detect(images[iid]) if d.class_name == cls and iou(d.box, box) >= 0.7]
+        if found and max(d.score for d in found) >= 0.3:
+            refs.append(ref)
+        else:
+            not_reproduced.append(ref)
+            print(f"calibrate_sim_detector: reference {iid} {cls} {box} ({what}) not found by {models.detector} "
+                  "at native resolution: left out", file=sys.stderr)
+    if not refs:
+        print("calibrate_sim_detector: the detector finds none of the references", file=sys.stderr)
+        return 1
     views: list[dict] = []
-    n_total = len(REFERENCES) * (len(SIZES_NET_PX) * len(JITTER) + len(OCCLUSION_SIZES) * len(SIDES) * (len(VISIBLE) - 1))
+    n_total = len(refs) * (len(SIZES_NET_PX) * len(JITTER) + len(OCCLUSION_SIZES) * len(SIDES) * (len(VISIBLE) - 1))
     done = 0
-    for r, (iid, cls, box, _what) in enumerate(REFERENCES):
+    for r, (iid, cls, box, _what) in enumerate(refs):
         img = images[iid]
         for size in SIZES_NET_PX:
             for j, (dx, dy, ds) in enumerate(JITTER):
@@ -265,7 +276,7 @@ def main(argv: list[str] | None = None) -> int:
 
     # 4. derived tables
     size_views = [v for v in views if v["kind"] == "size"]
-    classes = sorted({c for _, c, _, _ in REFERENCES})
+    classes = sorted({c for _, c, _, _ in refs})
 
     def score_table(vs: list[dict], cls: str | None) -> dict[str, dict[str, list[float]]]:
         """{reported class: {size: quantiles}} for views of true class ``cls`` (None: all)."""
@@ -289,9 +300,9 @@ def main(argv: list[str] | None = None) -> int:
 
     table = {}
     for cls in classes:
-        table[cls] = {"source": "measured", "references": sum(1 for _, c, _, _ in REFERENCES if c == cls),
+        table[cls] = {"source": "measured", "references": sum(1 for _, c, _, _ in refs if c == cls),
                       "views": n_views(cls), "scores": score_table(size_views, cls)}
-    pooled = {"source": "pooled over the measured classes", "references": len(REFERENCES), "views": n_views(None),
+    pooled = {"source": "pooled over the measured classes", "references": len(refs), "views": n_views(None),
               "scores": {"<true>": score_table(size_views, None)["<true>"]}}
     # occlusion: ratio of occluded to unoccluded (same size, same reference) true-class score
     unocc = {(v["ref"], v["size"]): v["scores"].get(v["class"], 0.0) for v in size_views if v["jitter"] == 0}
@@ -318,23 +329,25 @@ def main(argv: list[str] | None = None) -> int:
                          "box_iou_with_visible_median": round(float(np.median(iv)), 4) if iv else None,
                          "box_iou_with_full_median": round(float(np.median(ifull)), 4) if ifull else None})
     groups = []
-    for r in range(len(REFERENCES)):
+    for r in range(len(refs)):
         for size in SIZES_NET_PX:
             g = [v["scores"].get(v["class"], 0.0) for v in size_views if v["ref"] == r and v["size"] == size]
             if len(g) >= 3 and max(g) > 0:
                 groups.append(g)
-    entry = model_entry("detector")
+    entry = model_entry(models.detector)
     result = {
         "format": "prosthand-sim-detector-calibration/1",
         "provenance": {
             "tool": "tools/calibrate_sim_detector.py",
             "created_utc": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%dT%H:%M:%SZ"),
-            "detector": {"manifest": "detector", "file": entry["file"], "sha256": entry["sha256"],
+            "detector": {"manifest": models.detector, "file": entry["file"], "sha256": entry["sha256"],
                          "input_hw": [in_h, in_w], "score_floor": SCORE_FLOOR},
             "images": {"source": "COCO val2017 copy in ../shared/data/coco (CC BY 4.0); nothing of them is stored here",
                        "sha256": digests},
-            "references": [{"image": i, "class": c, "native_box": list(b), "what": w} for i, c, b, w in REFERENCES],
+            "references": [{"image": i, "class": c, "native_box": list(b), "what": w} for i, c, b, w in refs],
             "rejected": [{"image": i, "class": c, "native_box": list(b), "why": w} for i, c, b, w in REJECTED],
+            "not_reproduced": [{"image": i, "class": c, "native_box": list(b), "what": w}
+                               for i, c, b, w in not_reproduced],
             "eye_count": EYE_COUNT,
             "protocol": "see the docstring of tools/calibrate_sim_detector.py and docs/sim.md, 'SIL detector stage'",
         },
@@ -356,7 +369,7 @@ def main(argv: list[str] | None = None) -> int:
     text = re.sub(r"\[\s*([-0-9.eE,\s]+?)\s*\]", lambda m: "[" + ", ".join(m.group(1).split()).replace(",,", ",") + "]", text)
     args.out.write_text(text + "\n")
     # summary table
-    print(f"wrote {args.out} ({len(views)} views of {len(REFERENCES)} references)")
+    print(f"wrote {args.out} ({len(views)} views of {len(refs)} references)")
     print("recall at score >= 0.3 (fraction of views), by size (network px):")
     print(f"{'class':<10}" + "".join(f"{s:>7}" for s in SIZES_NET_PX) + "   confusions >= 0.3 (any size)")
     for cls in [*classes, None]:

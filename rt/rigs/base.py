@@ -34,22 +34,11 @@ import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any, NamedTuple
-
-import numpy as np
+from typing import Any
 
 from rt.camera.base import Frame
+from rt.perception.detector_path import FoundObject
 from rt.runtime.workers import ArrivalSchedule
-
-
-class FoundObject(NamedTuple):
-    """One object of a detector run (camera frame, SI units; the box in image pixels)."""
-
-    class_name: str
-    xyz: np.ndarray  # centre [3] (m)
-    size: np.ndarray  # extents [3] (m)
-    box: tuple[float, float, float, float]  # x1, y1, x2, y2 (px) of the detection
-    score: float  # the detector's score (SIL: the simulated stage's)
 
 
 @dataclass(frozen=True)
@@ -147,6 +136,12 @@ class Rig(ArrivalSchedule, ABC):
     @abstractmethod
     def detect(self, frame: Frame) -> list[FoundObject]:
         """The object-detection stage on one frame (runs on the detector thread)."""
+
+    path: Any = None  # the rig's rt.perception.detector_path.DetectorPath (detect runs it)
+
+    def detector_thread_init(self) -> str | None:
+        """Run first on the detector thread (e.g. pin it to its CPUs); None: nothing to do."""
+        return None
 
     @abstractmethod
     def capture_time_ns(self, frame: Frame, arrival_ns: int) -> int:

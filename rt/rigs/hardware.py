@@ -62,7 +62,7 @@ class HardwareRig(Rig):
         self.link: Any = None
         self.hand: Any = None
         self.detector: Any = None
-        self.estimator: Any = None
+        self.path: Any = None  # rt.perception.detector_path.DetectorPath
         self._grid_ns: int | None = None
 
     def _camera_section(self) -> Any:
@@ -76,6 +76,7 @@ class HardwareRig(Rig):
     def open(self) -> None:
         from rt.camera.open import open_camera
         from rt.perception.detector import Detector
+        from rt.perception.detector_path import DetectorPath
         from rt.perception.objects import ObjectEstimator
         from rt.rigs.hand_link import HandLink
 
@@ -86,7 +87,7 @@ class HardwareRig(Rig):
             self.link = HandLink.configured(self.cfg.hand, self.angle_map, source=self.cfg.source)
         self.hand = self.link.hand
         self.detector = Detector.from_config(self.cfg.models)
-        self.estimator = ObjectEstimator()
+        self.path = DetectorPath(self.detector, ObjectEstimator())
         self.camera.open()
 
     def describe(self) -> RigInfo:
@@ -109,13 +110,11 @@ class HardwareRig(Rig):
 
     # ---------------------------------------------------------------- frames
     def detect(self, frame: Frame) -> list[FoundObject]:
-        out = []
-        for det in self.detector.detect(frame.color):
-            est = self.estimator.estimate(frame.depth, frame.intrinsics, det.box)
-            if est is not None:
-                out.append(FoundObject(det.class_name, est.position.copy(), est.size.copy(), tuple(det.box),
-                                       float(det.score)))
-        return out
+        return self.path(frame)
+
+    def detector_thread_init(self) -> str:
+        """Run first on the detector thread: pin it to ``models.detector_cpus``."""
+        return "pinned" if self.detector.pin_calling_thread() else "not pinned"
 
     def capture_time_ns(self, frame: Frame, arrival_ns: int) -> int:
         return arrival_ns

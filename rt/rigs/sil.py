@@ -84,6 +84,7 @@ class SilRig(Rig):
 
     def __init__(self, cfg: Any, *, fast: bool, rate_hz: int, seed: int, layout: str | None = None) -> None:
         from calib.angle_map import AngleMap
+        from rt.perception.detector_path import DetectorPath
         from rt.perception.objects import ObjectEstimator
         from rt.sim.camera import SimCamera
         from rt.sim.detector import SimDetector
@@ -102,7 +103,8 @@ class SilRig(Rig):
         self.camera = SimCamera(self.world, self.cam_clock, fps=rate_hz)
         self.angle_map = AngleMap.load(cfg.hand.calibration or None)
         self.sim_detector = SimDetector.from_config(self.world, cfg)
-        self.estimator = ObjectEstimator()
+        # the detector stage's boxes -> the real object estimator on the rendered depth
+        self.path = DetectorPath(self._sim_detections, ObjectEstimator())
         self.lock = threading.RLock()
         self.link: Any = None
         self.hand: Any = None
@@ -148,16 +150,12 @@ class SilRig(Rig):
         return [("hand", check_hand(self.hand))]
 
     # ---------------------------------------------------------------- frames
-    def detect(self, frame: Frame) -> list[FoundObject]:
+    def _sim_detections(self, frame: Frame) -> list:
         with self.lock:
-            dets = self.sim_detector.detect_frame(frame)
-        out = []
-        for det in dets:
-            est = self.estimator.estimate(frame.depth, frame.intrinsics, det.box)
-            if est is None:
-                continue
-            out.append(FoundObject(det.class_name, est.position.copy(), est.size.copy(), tuple(det.box), float(det.score)))
-        return out
+            return self.sim_detector.detect_frame(frame)
+
+    def detect(self, frame: Frame) -> list[FoundObject]:
+        return self.path(frame)
 
     def world_time_s(self) -> float:
         """SIL session time (the world's and the SIL camera's time base) of now."""

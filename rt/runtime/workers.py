@@ -199,10 +199,13 @@ class DetectorWorker:
         events: EventLog | None = None,
         lockstep: bool = False,
         log_capacity: int = 1 << 14,
+        thread_init: Callable[[], Any] | None = None,
     ) -> None:
         if rate_hz <= 0:
             raise ValueError(f"detector rate must be > 0 Hz, got {rate_hz}")
         self.fn = fn
+        self.thread_init = thread_init  # run first on the detector thread (e.g. pin it to its CPUs)
+        self.thread_init_result: Any = None
         self.ring = ring
         self.clock = clock
         self.rate_hz = float(rate_hz)
@@ -284,6 +287,11 @@ class DetectorWorker:
 
     # -- thread ----------------------------------------------------------------------------
     def _run(self) -> None:
+        if self.thread_init is not None:
+            try:
+                self.thread_init_result = self.thread_init()
+            except Exception as exc:  # noqa: BLE001 - a failed pin is reported, not fatal
+                self.thread_init_result = f"failed: {type(exc).__name__}: {exc}"
         next_due = time.monotonic_ns()
         while self._running:
             if not self.ready:

@@ -80,7 +80,7 @@ class Pipeline:
         self.grabber = CameraGrabber(self.camera, self.ring, clock, rig, events, timeout_s=float(cfg.camera.timeout_s),
                                      lock=rig.lock)
         self.detector = DetectorWorker(rig.detect, self.ring, clock, float(cfg.models.detector_rate_hz), events,
-                                       lockstep=self.lockstep)
+                                       lockstep=self.lockstep, thread_init=rig.detector_thread_init)
         period = int(round(1e9 / rate_hz))
         self.listeners = Listeners(listeners, events)
         self.snap = FrameSnapshot()
@@ -190,7 +190,13 @@ class Pipeline:
             warm_marker_tracker(f.intrinsics.width, f.intrinsics.height)  # all of it, marker seen or not
             if detector_children and not self.lockstep and bool(self.cfg.loop.defer_detector_warmup):
                 self.detector_path = DeferredDetectorPath(detector_children)
-                self.detector.hold_until(self.detector_path.ready)
+                path = getattr(self.rig, "path", None)
+                if path is not None and hasattr(path, "defer_jit"):
+                    # the detector runs at once, its objects estimated by the numpy reference until
+                    # the children have compiled the kernels (rt.perception.detector_path)
+                    path.defer_jit(self.detector_path.ready)
+                else:
+                    self.detector.hold_until(self.detector_path.ready)
             else:
                 wait_for(detector_children)
                 warm_object_estimator()  # both estimator paths: loaded now, never compiled on the detector thread

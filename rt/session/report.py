@@ -46,6 +46,8 @@ def startup_figures(pipe: Pipeline | None, proc_start: float | None, boot0: floa
         "detector_deferred": pipe is not None and pipe.detector_path is not None,
         "process_to_detector_ready_s": None,
         "process_to_first_detection_s": None,
+        # detector runs whose objects the numpy reference estimated (cold start: kernels not yet compiled)
+        "detector_numpy_frames": getattr(getattr(pipe.rig, "path", None), "reference_frames", None) if pipe else None,
     }
     if pipe is not None and proc_start is not None:
         dp = pipe.detector_path
@@ -131,6 +133,7 @@ def build_report(session: Session, pipe: Pipeline | None, jitter: dict, selftest
         "rate_hz_config": float(session.cfg.models.detector_rate_hz),
         "rate_hz_achieved": None if rate is None else round(rate, 3),
         "cost_ms": percentiles(det.cost_ms()),
+        "thread_init": det.thread_init_result,
     }
     opts = session.opts
     notes = list(info.notes)

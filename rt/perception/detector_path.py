@@ -1,0 +1,108 @@
+"""The detector path of one frame: detections -> 3D objects, usable before numba has compiled.
+
+``DetectorPath(detector, estimator, jit_ready)`` is the function the detector worker runs
+on a frame: ``Detector.detect`` on the colour image (or, for the SIL's simulated detector,
+any ``detections(frame)`` callable given instead), then the object estimator on each
+box with the aligned depth, giving a ``FoundObject`` (class name, position [3], size [3],
+box, score) per object (camera frame, m; private copies). ``jit_ready()`` says whether the estimator's numba
+kernels are compiled (or in the cache): until it first says True (an empty numba cache at
+start-up, while the warm-up children compile), each object is estimated by the estimator's
+plain numpy reference (``ObjectEstimator.estimate_reference``: the same steps; measured
+~16 ms an object on this machine against ~0.5 ms compiled, on the detector thread, not
+the loop's), so the first detection does not wait for the compile. Once True it stays True
+and only the compiled kernels are used. ``jit_ready=None`` means compiled from the start.
+
+With a ``BoxTracker`` (``tracker=``) every result also updates it at the frame's time
+(``time_of(frame)``, default ``frame.timestamp_s``), positions included, so the loop can
+``predict`` between detector runs (``rt.perception.box_tracker``).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from rt.perception.box_tracker import BoxTracker
+from rt.perception.detector import Detector
+from rt.perception.objects import ObjectEstimator
+
+
+class FoundObject(NamedTuple):
+    """One object of a detector run (camera frame, SI units; the box in image pixels)."""
+
+    class_name: str
+    xyz: np.ndarray  # centre [3] (m)
+    size: np.ndarray  # extents [3] (m)
+    box: tuple[float, float, float, float]  # x1, y1, x2, y2 (px) of the detection
+    score: float  # the detector's score (SIL: the simulated stage's)
+
+
+class DetectorPath:
+    def __init__(
+        self,
+        detector: Detector | Callable[[Any], Sequence[Any]],
+        estimator: ObjectEstimator | None = None,
+        jit_ready: Callable[[], bool] | None = None,
+        tracker: BoxTracker | None = None,
+        time_of: Callable[[Any], float] | None = None,
+    ) -> None:
+        self.detector = detector
+        if isinstance(detector, Detector) or hasattr(detector, "detect"):
+            det = detector
+
+            def detections(frame: Any) -> Sequence[Any]:
+                return det.detect(frame.color)  # type: ignore[union-attr]
+
+            self._detections: Callable[[Any], Sequence[Any]] = detections
+        elif callable(detector):
+            self._detections = detector
+        else:
+            raise TypeError(f"detector must have detect(bgr) or be a callable of a frame, got {type(detector).__name__}")
+        self.estimator = estimator if estimator is not None else ObjectEstimator()
+        self._jit_ready = jit_ready
+        self.jit = jit_ready is None
+        self.tracker = tracker
+        self.time_of = time_of if time_of is not None else (lambda frame: float(frame.timestamp_s))
+        self.reference_frames = 0  # frames estimated with the numpy reference
+        self.last_detections: Sequence[Any] = []
+        m = tracker.max_tracks if tracker is not None else 0
+        self._positions = np.full((max(m, 1), 3), np.nan)
+
+    def defer_jit(self, jit_ready: Callable[[], bool]) -> None:
+        """Use the numpy reference from now on until ``jit_ready()`` says True (a cold start
+        found after construction: the session hands it ``DeferredDetectorPath.ready``)."""
+        self._jit_ready = jit_ready
+        self.jit = False
+
+    def uses_jit(self) -> bool:
+        """Whether the compiled kernels are used (asks ``jit_ready`` until it says True)."""
+        if not self.jit and self._jit_ready is not None and self._jit_ready():
+            self.jit = True
+        return self.jit
+
+    def __call__(self, frame: Any) -> list[FoundObject]:
+        dets = self._detections(frame)
+        self.last_detections = dets
+        jit = self.uses_jit()
+        if not jit:
+            self.reference_frames += 1
+        out: list[FoundObject] = []
+        track = self.tracker is not None
+        if track and len(dets) > self._positions.shape[0]:
+            self._positions = np.full((len(dets), 3), np.nan)
+        for k, det in enumerate(dets):
+            if jit:
+                est = self.estimator.estimate(frame.depth, frame.intrinsics, det.box)
+                found = None if est is None else (est.position.copy(), est.size.copy())
+            else:
+                ref = self.estimator.estimate_reference(frame.depth, frame.intrinsics, det.box)
+                found = None if ref is None else (np.array(ref[0], float), np.array(ref[1], float))
+            if track:
+                self._positions[k] = found[0] if found is not None else np.nan
+            if found is not None:
+                out.append(FoundObject(det.class_name, found[0], found[1], tuple(det.box), float(det.score)))
+        if self.tracker is not None:
+            self.tracker.update(dets, self.time_of(frame), self._positions[: len(dets)])
+        return out
