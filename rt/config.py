@@ -66,8 +66,9 @@ NUM = (int, float)
 
 SCHEMA: dict[str, dict[str, Key]] = {
     "camera": {
-        "source": Key(str, "auto", "auto | realsense | bag | folder | sim", _choice("auto", "realsense", "bag", "folder", "sim")),
-        "path": Key(str, "", "recording path for source = bag | folder"),
+        "source": Key(str, "auto", "auto | realsense | bag | folder | mcap | sim",
+                      _choice("auto", "realsense", "bag", "folder", "mcap", "sim")),
+        "path": Key(str, "", "recording path for source = bag | folder | mcap"),
         "width": Key(int, 640, "colour/depth width (px)", _choice(640, 848)),
         "height": Key(int, 480, "colour/depth height (px)", _choice(480,)),
         "fps": Key(int, 30, "camera frame rate", _choice(30, 60, 90)),

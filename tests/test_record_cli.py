@@ -57,7 +57,8 @@ def test_record_a_folder_source_and_read_it_back(tmp_path: Path, capsys) -> None
     assert main(["record", "--out", str(out), "--frames", "5", "--config", str(cfg)]) == 0
     cap = capsys.readouterr()
     summary = json.loads(cap.out)
-    assert set(summary) == {"out", "frames", "dropped", "intrinsics", "duration_s", "source", "interrupted"}
+    assert set(summary) == {"out", "format", "frames", "dropped", "intrinsics", "duration_s", "source", "interrupted"}
+    assert summary["format"] == "folder"
     assert summary["out"] == str(out) and summary["frames"] == 5 and summary["dropped"] == 1
     assert summary["intrinsics"] == INTR.to_dict()
     assert summary["duration_s"] == pytest.approx(5 / 30.0)

@@ -5,10 +5,14 @@
   bag        RealSense playback of the recording ``path`` (``.bag``; librealsense >= 2.57
              records ROS 2 ``.db3`` files, played the same way)
   folder     folder recording at ``path`` (``rt.camera.folder``)
+  mcap       MCAP recording ``path`` (``rt.camera.mcap_source``: Foxglove image channels,
+             what ``run --record`` and ``record --out FILE.mcap`` write)
   sim        the SIL camera: the caller passes ``sim_factory`` (``rt.sim`` builds it)
   auto       RealSense when a device is connected; else ``path`` when set (``.bag`` file
-             -> bag, folder -> folder); else the "no RealSense device found" error
-The source is returned unopened (use it as a context manager).
+             -> bag, ``.mcap`` file -> mcap, folder -> folder); else the "no RealSense
+             device found" error
+The source is returned unopened (use it as a context manager). ``open_recording(path)``
+is the source for a recording path alone (``--recording PATH``: folder, ``.mcap``, ``.bag``).
 """
 
 from __future__ import annotations
@@ -19,6 +23,7 @@ from typing import Any
 
 from rt.camera.base import CameraSource
 from rt.camera.folder import FolderSource
+from rt.camera.mcap_source import McapSource
 from rt.camera.realsense import NO_DEVICE, RealSenseSource, list_devices
 from rt.errors import CameraError, ConfigError
 
@@ -57,8 +62,15 @@ def open_camera(
             raise ConfigError("camera.path is empty: set it to the recording folder for camera.source = 'folder'")
         return FolderSource(path)
 
+    def mcap() -> McapSource:
+        if not path:
+            raise ConfigError("camera.path is empty: set it to the .mcap file for camera.source = 'mcap'")
+        return McapSource(path)
+
     if source == "realsense":
         return live()
+    if source == "mcap":
+        return mcap()
     if source == "bag":
         return bag()
     if source == "folder":
@@ -76,6 +88,32 @@ def open_camera(
                 return folder()
             if p.suffix.lower() in (".bag", ".db3"):
                 return bag()
-            raise CameraError(f"camera.path = {path!r}: neither a recording folder nor a .bag/.db3 file")
+            if p.suffix.lower() == ".mcap":
+                return mcap()
+            raise CameraError(f"camera.path = {path!r}: neither a recording folder nor a .mcap/.bag/.db3 file")
         raise CameraError(NO_DEVICE)
-    raise ConfigError(f"camera.source = {source!r}: must be auto, realsense, bag, folder or sim")
+    raise ConfigError(f"camera.source = {source!r}: must be auto, realsense, bag, folder, mcap or sim")
+
+
+def recording_kind(path: str | Path) -> str:
+    """``folder`` | ``mcap`` | ``bag`` for a recording path (by what it is / its suffix)."""
+    p = Path(path)
+    if p.is_dir():
+        return "folder"
+    suffix = p.suffix.lower()
+    if suffix == ".mcap":
+        return "mcap"
+    if suffix in (".bag", ".db3"):
+        return "bag"
+    return "folder"
+
+
+def open_recording(path: str | Path, **kw: Any) -> CameraSource:
+    """The unopened source of a recording path: a folder, a ``.mcap`` file or a RealSense
+    ``.bag`` / ``.db3``."""
+    kind = recording_kind(path)
+    if kind == "mcap":
+        return McapSource(path, **kw)
+    if kind == "bag":
+        return RealSenseSource(bag_path=str(path), **kw)
+    return FolderSource(path, **kw)

@@ -19,9 +19,10 @@ BUILD_DOC = """\
 Fit SG-GM gesture functions (4th-order polynomials F_j(D), paper eq. 3) to demonstration
 files (JSONL, docs/gesture-library.md) and write a gesture library JSON. Demonstrations of
 the same class with sizes within 15 % are pooled into one entry (--separate: one entry
-each); demonstrations of the other hand than --hand are mirrored. --recording DIR
-turns an RGB-D folder recording into a demonstration first (hand pipeline + object
-detector, rules in docs/gesture-library.md). The library is written
+each); demonstrations of the other hand than --hand are mirrored. --recording PATH
+turns an RGB-D recording (a folder, an MCAP file of `record --out FILE.mcap` or
+`run --record`, or a .bag) into a demonstration first (hand pipeline + object detector,
+rules in docs/gesture-library.md). The library is written
 atomically; an existing OUT is refused unless --append (its entries are kept and the new
 ones added) or --force (replaced). With --json prints {"out": path, "kept": n,
 "entries": [{"class", "size_m", "hand", "demos", "frames", "frames_rejected",
@@ -53,8 +54,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     b = lsub.add_parser("build", help="fit demonstrations into a gesture library", description=BUILD_DOC)
     b.add_argument("--demo", action="append", default=[], metavar="FILE", help="demonstration JSONL (repeatable)")
     b.add_argument(
-        "--recording", action="append", default=[], metavar="DIR",
-        help="RGB-D folder recording of a human grasp, run through the hand pipeline and detector (repeatable)",
+        "--recording", action="append", default=[], metavar="PATH",
+        help="RGB-D recording of a human grasp (folder, FILE.mcap or .bag), run through the hand pipeline and "
+        "detector (repeatable)",
     )
     b.add_argument("--class", dest="class_name", metavar="NAME", help="object class of the --recording grasps (default: the detected object nearest the wrist)")
     b.add_argument("--config", metavar="FILE", help="config TOML for the detector of --recording ([models] section)")
@@ -144,6 +146,7 @@ def _build(args: argparse.Namespace) -> int:
 def _recordings(args: argparse.Namespace) -> list[Any]:
     if not args.recording:
         return []
+    from rt.camera.open import open_recording
     from rt.config import load_config
     from rt.gesture.demo_io import save_demonstration
     from rt.gesture.recording import demonstration_from_recording
@@ -155,9 +158,11 @@ def _recordings(args: argparse.Namespace) -> list[Any]:
     out = []
     for folder in args.recording:
         pipeline = HandPipeline(threads=models.threads)
-        demo = demonstration_from_recording(folder, pipeline, detector, class_name=args.class_name)
+        demo = demonstration_from_recording(folder, pipeline, detector, class_name=args.class_name,
+                                            source_factory=open_recording)
         if args.save_demos:
-            target = Path(args.save_demos) / f"{Path(folder).name}.jsonl"
+            src = Path(folder)
+            target = Path(args.save_demos) / f"{src.stem if src.is_file() else src.name}.jsonl"
             save_demonstration(demo, target)
             demo.source = str(target)
         out.append(demo)

@@ -15,7 +15,8 @@ JSON_KEYS = (
     '"recording:PATH", "rate_hz", "frames", "budget_ms", "deadline_misses", "misses_by_stage", "skipped_slots", "frame_ms": '
     '{n, p50_ms, p95_ms, p99_ms, max_ms, mean_ms}, "per_stage": {stage: {n, p50_ms, p95_ms, p99_ms, max_ms, '
     'mean_ms}}, "frame_to_command_ms": {...}, "detector": {runs, rate_hz_achieved, cost_ms{...}}, "hand_bus": '
-    '{...}, "startup": {...}, "jitter": {...}, "histogram_png": PATH | null}'
+    '{...}, "startup": {...}, "jitter": {...}, "histogram_png": PATH | null, "recording": {...} (with --record: report.json\'s recording '
+    'section, docs/recording.md)}'
 )
 
 
@@ -24,23 +25,28 @@ def register(sub: argparse._SubParsersAction) -> None:
         "profile",
         help="measure per-stage latency, deadline misses and frame-to-command latency",
         description="Run the real-time loop for N frames on the SIL world (--sim, default) or on a recording "
-        "(--recording PATH: folder or .bag; the real ONNX detector runs, the hand is emulated unless hand.port "
+        "(--recording PATH: folder, .mcap or .bag; the real ONNX detector runs, the hand is emulated unless hand.port "
         "is set) and print per-stage p50/p95/p99/max, deadline misses and frame-to-command latency (camera "
         "frame time -> command written to the bus), with the CPU model and core count. " + JSON_KEYS,
     )
     src = p.add_mutually_exclusive_group()
     src.add_argument("--sim", action="store_true", help="profile on the SIL world (default)")
-    src.add_argument("--recording", default=None, metavar="PATH", help="folder recording or .bag file")
+    src.add_argument("--recording", default=None, metavar="PATH",
+                     help="camera recording: a folder, an MCAP file (run --record, record --out FILE.mcap) or a .bag")
     p.add_argument("--config", default=None, help="TOML config")
     p.add_argument("--frames", type=int, default=600, help="frames to run (default 600 = 20 s at 30 Hz)")
     p.add_argument("--rate", type=int, default=None, choices=(30, 60, 90), help="loop rate (default loop.rate_hz)")
     p.add_argument("--seed", type=int, default=None, help="SIL seed")
     p.add_argument("--report", type=Path, default=None, metavar="DIR", help="write profile.json and latency.png")
     p.add_argument("--json", action="store_true", help="print the JSON document")
+    from rt.record import add_arguments
+
+    add_arguments(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from rt.record import close_listeners, listeners_from_args
     from rt.runtime.host import cpu_info
     from rt.runtime.jsonout import json_safe, write_json
     from rt.session import RunOptions, Session
@@ -51,14 +57,18 @@ def run(args: argparse.Namespace) -> int:
     if args.recording is not None and not Path(args.recording).exists():
         raise ProsthandError(f"--recording {args.recording}: no such file or folder")
     cfg = load_config(args.config)
+    listeners = listeners_from_args(args)
     host = cpu_info()
     head = f"profile on {host['cpu_model']}, {host['cores']} cores ({host['usable_cores']} usable), Python {host['python']}"
     print(head, file=sys.stderr if args.json else sys.stdout, flush=True)
     sim = args.recording is None
     opts = RunOptions(sim=sim, recording=args.recording, rate_hz=args.rate, seed=args.seed, max_frames=args.frames,
                       trials=None if not sim else 10**6, progress=False, max_trial_s=12.0)
-    session = Session(cfg, opts, out=sys.stderr)
-    report = session.run()
+    try:
+        session = Session(cfg, opts, out=sys.stderr, listeners=listeners)
+        report = session.run()
+    finally:
+        close_listeners(listeners)
     lat = report["latency"]
     doc = {
         "host": host,
@@ -78,6 +88,8 @@ def run(args: argparse.Namespace) -> int:
         "jitter": report["jitter"],
         "histogram_png": None,
     }
+    if "recording" in report:
+        doc["recording"] = report["recording"]
     if args.report is not None:
         args.report.mkdir(parents=True, exist_ok=True)
         png = plot_latency(session.frame_ms, session.f2c_ms, lat["budget_ms"], args.report / "latency.png",
@@ -98,6 +110,10 @@ def run(args: argparse.Namespace) -> int:
           f"(config {det['rate_hz_config']:g} Hz), p50 {_f(det['cost_ms']['p50_ms'])} ms")
     if doc["histogram_png"]:
         print(f"histogram: {doc['histogram_png']}")
+    if "recording" in doc:
+        from rt.commands.run import _listener_line
+
+        print(_listener_line("recording", doc["recording"]))
     return 0
 
 

@@ -1,4 +1,4 @@
-"""``prosthand record``: copy a camera source into a folder recording."""
+"""``prosthand record``: copy a camera source into an MCAP file or a folder recording."""
 
 from __future__ import annotations
 
@@ -22,9 +22,12 @@ NO_DEVICE_HINT = (
 )
 
 DESCRIPTION = """\
-Record colour + aligned depth from the camera into a folder recording (the format
-rt.camera.folder reads: intrinsics.json, frames.jsonl, color/*.png, depth/*.png; see
-docs/perception.md). The source is --source, else camera.source of the config
+Record colour + aligned depth from the camera into an MCAP file (--out FILE.mcap, the
+recommended format: Foxglove opens it, profile / library build --recording and
+camera.source = "mcap" read it back; channels /camera/color, /camera/depth,
+/camera/calibration, /camera/frame, /tf in docs/recording.md) or into a folder recording
+(any other --out: intrinsics.json, frames.jsonl, color/*.png, depth/*.png; see
+docs/perception.md). --format chooses explicitly. The source is --source, else camera.source of the config
 (auto: a connected RealSense, else camera.path). --source sim records the SIL world's
 head camera (rt.sim.camera.SimCamera, [sim] section) on a simulated clock: every
 frame at camera.fps, in simulated time, as fast as it renders.
@@ -32,25 +35,29 @@ frame at camera.fps, in simulated time, as fast as it renders.
 It stops after --frames N frames, or when the recording spans --seconds S of frame
 time, or at the end of a bag/folder recording, or on Ctrl-C. Progress goes to stderr
 about once a second. A JSON summary goes to stdout:
-  {"out": DIR, "frames": frames written, "dropped": frames the source skipped
+  {"out": DIR | FILE, "format": "mcap" | "folder", "frames": frames written, "dropped": frames the source skipped
    (gaps in the device frame numbers or frame indices), "intrinsics": {width, height,
    fx, fy, ppx, ppy, depth_scale, coeffs}, "duration_s": last minus first frame
    timestamp (s), "source": what was recorded, "interrupted": true on Ctrl-C}
-Errors (no device, missing bag, non-empty --out) are one line on stderr, exit 1."""
+Errors (no device, missing bag, non-empty --out folder, existing --out file) are one line on
+stderr, exit 1."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("record", help="record the camera into a folder recording (JSON summary)",
+    p = sub.add_parser("record", help="record the camera into an MCAP file or a folder recording (JSON summary)",
                        description=DESCRIPTION, formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--out", required=True, help="new (or empty) folder to write the recording to")
+    p.add_argument("--out", required=True, help="FILE.mcap (MCAP), or a new (or empty) folder")
+    p.add_argument("--format", choices=("mcap", "folder"), default=None,
+                   help="recording format (default: mcap when --out ends in .mcap, else folder)")
     stop = p.add_mutually_exclusive_group()
     stop.add_argument("--frames", type=int, help="number of frames to record")
     stop.add_argument("--seconds", type=float, help="length of the recording in seconds of frame time")
     p.add_argument("--config", help="TOML config file (the [camera] and [sim] sections are used)")
     p.add_argument("--source", choices=SOURCES, help="camera source (default: camera.source of the config)")
     p.add_argument("--bag", help="RealSense .bag/.db3 recording for --source bag (default: camera.path)")
-    p.add_argument("--color-format", choices=("png", "jpg"), default="png", help="colour image format (default png)")
-    p.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty folder")
+    p.add_argument("--color-format", choices=("png", "jpg"), default=None,
+                   help="colour image format (default: png in a folder, jpg in MCAP)")
+    p.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty folder / over a file")
     p.set_defaults(func=_record)
 
 
@@ -102,12 +109,22 @@ class _Progress:
             print(f"prosthand record: {frames} frames, {span_s:.1f} s, {dropped} dropped", file=self.stream, flush=True)
 
 
+def recording_format(out: str | Path, fmt: str | None = None) -> str:
+    """``mcap`` or ``folder``: ``fmt`` when given, else by ``out``'s suffix."""
+    if fmt is not None:
+        if fmt not in ("mcap", "folder"):
+            raise InputError(f"--format {fmt!r}: must be mcap or folder")
+        return fmt
+    return "mcap" if Path(out).suffix.lower() == ".mcap" else "folder"
+
+
 def record_source(source: CameraSource, out: str | Path, *, frames: int | None = None, seconds: float | None = None,
-                  color_format: str = "png", overwrite: bool = False, timeout_s: float = 1.0,
-                  progress: Any = None) -> dict[str, Any]:
+                  color_format: str | None = None, overwrite: bool = False, timeout_s: float = 1.0,
+                  progress: Any = None, fmt: str | None = None) -> dict[str, Any]:
     """Record ``source`` (unopened) into ``out``; returns the summary dict (see the
     command's --help). ``frames``/``seconds``: the stop condition (None: until the
-    source ends or Ctrl-C)."""
+    source ends or Ctrl-C); ``fmt``: ``mcap`` | ``folder`` (None: by ``out``'s suffix)."""
+    fmt = recording_format(out, fmt)
     if frames is not None and frames < 1:
         raise InputError(f"--frames {frames}: must be >= 1")
     if seconds is not None and not (seconds > 0 and math.isfinite(seconds)):
@@ -125,7 +142,12 @@ def record_source(source: CameraSource, out: str | Path, *, frames: int | None =
             raise CameraError(NO_DEVICE_HINT) from exc
         raise
     try:
-        rec = FolderRecorder(out, source.intrinsics, color_format=color_format, overwrite=overwrite)
+        if fmt == "mcap":
+            from rt.camera.mcap_recorder import McapFrameWriter
+
+            rec: Any = McapFrameWriter(out, source.intrinsics, color_format=color_format or "jpg", overwrite=overwrite)
+        else:
+            rec = FolderRecorder(out, source.intrinsics, color_format=color_format or "png", overwrite=overwrite)
         rec.open()
         try:
             while frames is None or rec.count < frames:
@@ -162,7 +184,7 @@ def record_source(source: CameraSource, out: str | Path, *, frames: int | None =
     if prog is not None:
         prog.update(count, span, dropped, force=True)
     return {
-        "out": str(out), "frames": int(count), "dropped": int(dropped), "intrinsics": source.intrinsics.to_dict(),
+        "out": str(out), "format": fmt, "frames": int(count), "dropped": int(dropped), "intrinsics": source.intrinsics.to_dict(),
         "duration_s": span, "interrupted": interrupted,
     }
 
@@ -174,7 +196,7 @@ def _record(args: argparse.Namespace) -> int:
     source, what = build_source(cfg, args.source, args.bag)
     summary = record_source(source, args.out, frames=args.frames, seconds=args.seconds,
                             color_format=args.color_format, overwrite=args.overwrite,
-                            timeout_s=max(float(cfg.camera.timeout_s), 1.0), progress=sys.stderr)
+                            timeout_s=max(float(cfg.camera.timeout_s), 1.0), progress=sys.stderr, fmt=args.format)
     summary["source"] = what
     print(json.dumps(summary))
     return 130 if summary["interrupted"] else 0

@@ -23,7 +23,9 @@ REPORT_KEYS_HELP = (
     "(null with --fast: a simulated clock has no latency), misses_by_stage}, hand_bus{frames, "
     "retries, errors, timeouts, ..., hand_faults, clear_errors, max_temp_c}, detector{...}, degrade{...}, jitter{...}, "
     "rig{kind, camera, detector, hand, simulated_camera, simulated_detector, emulated_hand, ground_truth}, selftest{ok, checks}, startup{process_to_first_command_s, ...}, stopped_reason, wall_s, events{counts, log}, "
-    "plots[]. With --report DIR the session also writes DIR/trials.jsonl and DIR/events.jsonl as it runs. "
+    "plots[], recording{file, format, messages, messages_by_channel, dropped, dropped_by_kind, queue, images, "
+    "images_missed, bytes, span_s, mb_per_min, ...} (with --record), view{...} (with --view / --view-save). "
+    "With --report DIR the session also writes DIR/trials.jsonl and DIR/events.jsonl as it runs. "
     "Exit status: 0; 1 with a one-line reason on bad input or a failed start-up; 2 on a usage error; 3 when a hand fault did not "
     "clear within hand.fault_recovery_s (the report is written all the same)"
 )
@@ -67,10 +69,14 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--exit-after-first-detection", action="store_true",
                    help="start-up measurement: stop once the hand was commanded and the detector gave its first "
                         "result (a cold start defers the detector: startup.process_to_first_detection_s)")
+    from rt.record import add_arguments
+
+    add_arguments(p, view=True)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    from rt.record import close_listeners, listeners_from_args
     from rt.rigs.hardware import camera_available
     from rt.session import RunOptions, Session, write_report
 
@@ -93,6 +99,7 @@ def run(args: argparse.Namespace) -> int:
         else:
             forced = why
             first = f"prosthand run: {why}: running the SIL world (simulated camera and scene, emulated hand)"
+    listeners = listeners_from_args(args)  # before the session: a bad --record path fails now
     print(first, flush=True)
     opts = RunOptions(
         sim=args.sim, fast=args.fast, trials=args.trials, rate_hz=args.rate, seed=args.seed,
@@ -102,8 +109,11 @@ def run(args: argparse.Namespace) -> int:
         exit_after_first_detection=args.exit_after_first_detection, progress=not args.no_progress and not args.json,
         forced_sim_reason=forced,
     )
-    session = Session(cfg, opts, out=sys.stderr if args.json else sys.stdout)
-    report = session.run()
+    try:
+        session = Session(cfg, opts, out=sys.stderr if args.json else sys.stdout, listeners=listeners)
+        report = session.run()
+    finally:
+        close_listeners(listeners)
     if args.report is not None:
         files = write_report(session, report, args.report, plots=not args.no_plots)
     s = report["summary"]
@@ -125,6 +135,9 @@ def run(args: argparse.Namespace) -> int:
         print(json.dumps(json_safe(report)))
     else:
         print(summary)
+    for key in ("recording", "view"):
+        if report.get(key):
+            print(_listener_line(key, report[key]), file=sys.stderr if args.json else sys.stdout)
     if args.report is not None:
         where = f"report folder: {args.report.resolve()} ({', '.join(p.name for p in files)})"
         print(where, file=sys.stderr if args.json else sys.stdout)
@@ -132,6 +145,17 @@ def run(args: argparse.Namespace) -> int:
         print(f"prosthand run: session stopped early: {report['stopped_reason']}", file=sys.stderr)
         return 3
     return 0
+
+
+def _listener_line(key: str, sec: dict) -> str:
+    """One line on what a recorder / viewer wrote (report.json ``recording`` / ``view``)."""
+    if key == "recording":
+        mb = sec["bytes"] / 1e6
+        rate = "-" if sec.get("mb_per_min") is None else f"{sec['mb_per_min']:.1f}"
+        return (f"recording: {sec['file']} ({sec['messages']} messages on {len(sec['messages_by_channel'])} channels, "
+                f"{sec['images']} camera frames, {mb:.1f} MB, {rate} MB/min, dropped {sec['dropped']})")
+    where = " and ".join(x for x in ("spawned viewer" if sec.get("spawned") else "", sec.get("file") or "") if x)
+    return f"view: {where} ({sec['logged']} log calls, {sec['images']} images, dropped {sec['dropped']})"
 
 
 def _pct(x: float | None) -> str:

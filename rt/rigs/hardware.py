@@ -1,4 +1,4 @@
-"""``HardwareRig``: a real camera (RealSense live, ``.bag`` or folder recording), the real
+"""``HardwareRig``: a real camera (RealSense live, ``.bag``, MCAP or folder recording), the real
 ONNX object detector, and the configured hand (or the emulator when a recording is
 profiled without ``hand.port``).
 
@@ -26,7 +26,7 @@ def camera_available(cfg: Any) -> tuple[bool, str]:
 
     if cfg.camera.source == "sim":
         return False, "camera.source = 'sim'"
-    if cfg.camera.source in ("bag", "folder") and cfg.camera.path:
+    if cfg.camera.source in ("bag", "folder", "mcap") and cfg.camera.path:
         ok = True
     else:
         try:
@@ -41,7 +41,7 @@ def camera_available(cfg: Any) -> tuple[bool, str]:
 
 
 class HardwareRig(Rig):
-    """See the module docstring. ``recording``: a folder or ``.bag`` to read instead of
+    """See the module docstring. ``recording``: a folder, ``.mcap`` or ``.bag`` to read instead of
     ``[camera]``; without ``hand.port`` its hand is the emulator (a profile of the real
     perception path needs no hand)."""
 
@@ -68,9 +68,10 @@ class HardwareRig(Rig):
     def _camera_section(self) -> Any:
         if not self.recording:
             return self.cfg.camera
+        from rt.camera.open import recording_kind
+
         p = Path(self.recording)
-        return {**self.cfg.camera.as_dict(), "source": "bag" if p.suffix.lower() in (".bag", ".db3") else "folder",
-                "path": str(p)}
+        return {**self.cfg.camera.as_dict(), "source": recording_kind(p), "path": str(p)}
 
     # ---------------------------------------------------------------- life cycle
     def open(self) -> None:

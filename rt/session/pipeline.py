@@ -76,7 +76,9 @@ class Pipeline:
         self.angle_map = rig.angle_map
         self.lead_ns = int(rig.lead_ns)
         intr = self.camera.intrinsics
-        self.ring = FrameRing(4, intr.height, intr.width)
+        # a listener that reads frames from the ring itself (a recorder) is one more reader
+        readers = sum(1 for item in listeners or [] if getattr(item, "wants_images", False))
+        self.ring = FrameRing(4 + readers, intr.height, intr.width)
         self.grabber = CameraGrabber(self.camera, self.ring, clock, rig, events, timeout_s=float(cfg.camera.timeout_s),
                                      lock=rig.lock)
         self.detector = DetectorWorker(rig.detect, self.ring, clock, float(cfg.models.detector_rate_hz), events,

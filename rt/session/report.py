@@ -172,6 +172,11 @@ def build_report(session: Session, pipe: Pipeline | None, jitter: dict, selftest
         "wall_s": round(wall_s, 3),
         "events": events_summary(session.events),
     }
+    # listeners with a report section (rt.record: "recording", "view"), finished by now
+    for item in session.listeners:
+        key = getattr(item, "report_key", None)
+        if key and hasattr(item, "summary") and key not in report:
+            report[key] = item.summary()
     session.frame_ms = frame_ms
     session.f2c_ms = f2c
     return report
