@@ -43,6 +43,21 @@ def import_rerun() -> Any:
     return rr
 
 
+def layout(rr: Any) -> Any:
+    """The viewer's default layout: the 3D scene and the camera image beside the time series."""
+    import rerun.blueprint as rrb
+
+    camera = rrb.Spatial2DView(origin="world/camera", name="camera + detections",
+                               contents=["world/camera", "world/camera/image", "world/camera/image/detections"])
+    plots = [rrb.TimeSeriesView(origin=f"plots/{n}", name=title) for n, title in
+             (("angles", "angles read back (rad)"), ("command", "commanded (rad)"), ("forces", "forces (N)"),
+              ("d_m", "D (m)"))]
+    return rrb.Blueprint(rrb.Horizontal(
+        rrb.Vertical(rrb.Spatial3DView(origin="world", name="scene: objects, wrist path, intent line"), camera),
+        rrb.Vertical(*plots, rrb.TextLogView(origin="events", name="events")),
+        column_shares=[3, 2]), collapse_panels=True)
+
+
 def _rgba(c: tuple[float, ...]) -> list[int]:
     return [int(round(255 * v)) for v in c]
 
@@ -89,6 +104,7 @@ class RerunView(QueuedListener):
                                      "use --view-save FILE.rrd") from None
             sinks.append(rr.GrpcSink())
         self.rec.set_sinks(*sinks)
+        self.rec.send_blueprint(layout(rr))
         self.t0_ns = 0
         self.logged = 0
         self._objects: dict[str, Any] = {}
@@ -158,8 +174,9 @@ class RerunView(QueuedListener):
             self._time(t)
             self._trial = int(item["index"])
             self._objects, self._key, self._path, self._path_sent = {}, (None, None), [], 0
-            for path in ("world/objects", "world/wrist_path", "world/intent", "world/camera/image/detections"):
-                self._log(path, rr.Clear(recursive=True))
+            for path in ("world/objects", "world/wrist_path", "world/wrist", "world/intent/line",
+                         "world/camera/image/detections"):
+                self._log(path, rr.Clear(recursive=False))
             self._log("trials", rr.TextLog(f"trial {self._trial + 1} begins: intended {item.get('intended') or '-'}",
                                            level="INFO"))
         elif kind == "trial_end":
