@@ -176,4 +176,12 @@ def test_bad_record_paths_are_one_line(tmp_path, capsys):
     assert "is a folder" in capsys.readouterr().err
     assert main(["run", "--sim", "--fast", "--trials", "1", "--record", str(tmp_path / "y.mcap"),
                  "--record-image-hz", "-1"]) == 1
-    assert "--record-image-hz -1" in capsys.readouterr().err
+    assert "--record-image-hz -1" in capsys.readouterr().err and not (tmp_path / "y.mcap").exists()
+    old = tmp_path / "old.mcap"
+    old.write_bytes(b"an earlier recording")
+    assert main(["run", "--sim", "--fast", "--trials", "1", "--record", str(old)]) == 1
+    assert "never overwritten" in capsys.readouterr().err and old.read_bytes() == b"an earlier recording"
+    # a session that fails before it starts leaves no empty recording behind
+    assert main(["run", "--sim", "--fast", "--trials", "1", "--inject-stall-ms", "5", "--inject-stage", "nosuch",
+                 "--record", str(tmp_path / "z.mcap")]) == 1
+    assert "'nosuch': not a stage" in capsys.readouterr().err and not (tmp_path / "z.mcap").exists()

@@ -23,7 +23,12 @@ from pathlib import Path
 
 
 def encode_table(n: int = 40) -> list[dict]:
-    from rt.camera.mcap_format import McapOut, frame_info, register_camera_channels, write_camera_frame
+    from rt.camera.mcap_format import (
+        McapOut,
+        frame_info,
+        register_camera_channels,
+        write_camera_frame,
+    )
     from rt.runtime.clock import SimClock
     from rt.sim.camera import SimCamera
     from rt.sim.world import SimWorld

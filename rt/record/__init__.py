@@ -37,6 +37,9 @@ def recorder_for(path: str | Path, *, image_hz: float | None = 30.0, depth: bool
     p = Path(path)
     if p.suffix.lower() != ".mcap":
         raise ProsthandError(f"--record {path}: the file must end in .mcap")
+    if p.is_file():
+        raise ProsthandError(f"--record {path}: the file exists (a recording is never overwritten: choose a new name "
+                             "or delete it)")
     try:
         return McapRecorder(p, image_hz=image_hz, depth=depth, **kw)
     except ValueError as exc:

@@ -60,6 +60,22 @@ def _vec(v: Any, nd: int = 6) -> list[float | None]:
     return [_num(x, nd) for x in v]
 
 
+def clean(obj: Any) -> Any:
+    """A JSON-able copy: non-finite floats -> None, numpy scalars and arrays -> Python, other
+    objects -> str."""
+    if obj is None or isinstance(obj, (bool, str, int)):
+        return obj
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {str(k): clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [clean(v) for v in obj]
+    if hasattr(obj, "tolist"):  # numpy scalar or array
+        return clean(obj.tolist())
+    return str(obj)
+
+
 class McapRecorder(QueuedListener):
     """See the module docstring. The file is created here (a bad path fails before the
     session starts) and finished at the session's end (``close``; a valid MCAP file even
@@ -81,7 +97,7 @@ class McapRecorder(QueuedListener):
         self.path = Path(path)
         self.depth = bool(depth)
         self.jpeg_quality = int(jpeg_quality)
-        self.out = out if out is not None else McapOut(self.path, compression=compression)
+        self.out = out if out is not None else McapOut(self.path, compression=compression, overwrite=False)
         self.offset_ns = time.time_ns()
         self.intrinsics: Any = None
         self.image_bytes = 0
@@ -154,6 +170,8 @@ class McapRecorder(QueuedListener):
     def finish(self) -> None:
         self._flush_path(self._last_loop_ns())
         self.out.finish()
+        if not self._started and self.pipe is None:  # no session ever started: no empty file left
+            self.path.unlink(missing_ok=True)
 
     def _last_loop_ns(self) -> int:
         return self._last_log_ns - self.offset_ns
@@ -164,7 +182,7 @@ class McapRecorder(QueuedListener):
             self._frame(item)
         elif kind == "event":
             t = int(item.t_ns) or self._last_loop_ns()
-            text = json.dumps({"frame": item.frame, **item.detail} if item.frame >= 0 else item.detail, default=str)
+            text = json.dumps(clean({"frame": item.frame, **item.detail} if item.frame >= 0 else item.detail))
             self._proto("/events", scene.log_message(self.wall(t), item.kind, text), t)
         elif kind == "detections":
             self._detections(item)
@@ -182,14 +200,14 @@ class McapRecorder(QueuedListener):
             self._objects = {}
             self._intent_key = (None, None)
             self._lookup = None
-            self._json("/trials", {"event": "begin", **item}, t)
+            self._json("/trials", clean({"event": "begin", **item}), t)
             for topic in ("/scene/objects", "/scene/wrist_path", "/scene/intent"):
                 self._proto(topic, scene.clear_update(self.wall(t)), t)
             self._line_shown = False
         elif kind == "trial_end":
             t = item.pop("t_ns")
             self._flush_path(t)
-            self._json("/trials", {"event": "end", **json.loads(json.dumps(item, default=str))}, t)
+            self._json("/trials", clean({"event": "end", **item}), t)
 
     def _detections(self, res: Any) -> None:
         t = int(res.done_ns)

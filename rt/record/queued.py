@@ -83,10 +83,15 @@ def frame_row(pipe: Any, snap: FrameSnapshot) -> FrameRow:
     """Copy what a recorder keeps of a frame (a few microseconds, on the loop thread)."""
     est = snap.estimate
     intent = None
-    if est is not None:
-        intent = IntentRow(est.running, est.committed, est.committed_t, bool(est.valid_line), est.line_point.tolist(),
-                           est.line_dir.tolist(), float(est.travel_m), int(est.n_points), str(est.reason),
-                           str(getattr(est, "line_method", "")), _scores(est))
+    if est is not None:  # an IntentEstimate; other estimators' extras are optional
+        point = getattr(est, "line_point", None)
+        direction = getattr(est, "line_dir", None)
+        intent = IntentRow(getattr(est, "running", None), getattr(est, "committed", None),
+                           getattr(est, "committed_t", None), bool(getattr(est, "valid_line", False)),
+                           [0.0, 0.0, 0.0] if point is None else np.asarray(point, dtype=np.float64).tolist(),
+                           [0.0, 0.0, 0.0] if direction is None else np.asarray(direction, dtype=np.float64).tolist(),
+                           float(getattr(est, "travel_m", 0.0)), int(getattr(est, "n_points", 0)),
+                           str(getattr(est, "reason", "")), str(getattr(est, "line_method", "")), _scores(est))
     c = pipe.controller
     mon = pipe.monitor
     return FrameRow(snap.t_ns, snap.frame, snap.have_frame, snap.frame_seq, snap.frame_time_ns, snap.wrist_ok,
