@@ -27,10 +27,11 @@ recommended format: Foxglove opens it, profile / library build --recording and
 camera.source = "mcap" read it back; channels /camera/color, /camera/depth,
 /camera/calibration, /camera/frame, /tf in docs/recording.md) or into a folder recording
 (any other --out: intrinsics.json, frames.jsonl, color/*.png, depth/*.png; see
-docs/perception.md). --format chooses explicitly. The source is --source, else camera.source of the config
-(auto: a connected RealSense, else camera.path). --source sim records the SIL world's
-head camera (rt.sim.camera.SimCamera, [sim] section) on a simulated clock: every
-frame at camera.fps, in simulated time, as fast as it renders.
+docs/perception.md). --format chooses explicitly. The source is --source, else
+camera.source of the config (auto: a connected RealSense, else camera.path).
+--source sim records the SIL world's head camera (rt.sim.camera.SimCamera, [sim]
+section) on a simulated clock: every frame at camera.fps, in simulated time, as fast
+as it renders.
 
 It stops after --frames N frames, or when the recording spans --seconds S of frame
 time, or at the end of a bag/folder recording, or on Ctrl-C. Progress goes to stderr

@@ -323,7 +323,7 @@ class McapRecorder(QueuedListener):
             "messages": int(sum(by_channel.values())), "messages_by_channel": by_channel,
             "dropped": q["dropped"], "dropped_by_kind": q["dropped_by_kind"],
             "queue": {"items": q["queue_items"], "queued": q["queued"], "max_depth": q["max_depth"],
-                      "after_end": q["after_end"]},
+                      "after_end": q["after_end"], "worker_nice": q["worker_nice"]},
             "images": q["images"], "images_missed": q["images_missed"], "image_hz": self.image_hz, "depth": self.depth,
             "image_bytes": self.image_bytes, "bytes": int(size), "span_s": round(span_s, 3),
             "mb_per_min": round(size / 1e6 / (span_s / 60.0), 2) if span_s > 0 else None,

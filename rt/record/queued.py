@@ -3,7 +3,8 @@
 The hooks (``rt.session.listeners``) run on the loop thread (``on_event`` on any thread) and
 must return at once. Here each hook copies the few numbers it needs into a small tuple and
 appends it to a bounded queue; when the queue is full the item is dropped and counted per
-channel (never a wait). The worker thread drains the queue and, when the listener wants
+channel (never a wait). The worker thread (``WORKER_NICE`` steps nicer than the process,
+so the loop thread wins the CPU when both want it) drains the queue and, when the listener wants
 images, takes the newest camera frame from the pipeline's ``FrameRing`` itself
 (``acquire_latest`` / ``release``, like the detector worker: no frame is copied on the loop
 thread) at most ``image_hz`` times a second of capture time, and hands it to ``image``
@@ -16,6 +17,7 @@ report section (``report_key``).
 
 from __future__ import annotations
 
+import os
 import threading
 import time
 from collections import deque
@@ -27,6 +29,22 @@ from rt.session.listeners import FrameSnapshot, PipelineListener
 
 QUEUE_ITEMS = 1 << 15  # items the queue holds (a frame of a 90 Hz session is one item)
 IDLE_S = 0.004  # the worker's wait when there is nothing to do
+WORKER_NICE = 10  # the worker thread's niceness above the process's: the loop thread wins the CPU
+
+
+def lower_thread_priority(nice: int) -> int | None:
+    """Make the calling thread ``nice`` steps nicer (Linux: per-thread niceness through its
+    TID; no privilege needed to lower one's priority); its niceness after, None where the
+    platform does not allow it."""
+    if nice <= 0 or not hasattr(os, "setpriority"):
+        return None
+    try:
+        tid = threading.get_native_id()
+        now = os.getpriority(os.PRIO_PROCESS, tid)
+        os.setpriority(os.PRIO_PROCESS, tid, min(19, now + int(nice)))
+        return os.getpriority(os.PRIO_PROCESS, tid)
+    except OSError:
+        return None
 
 
 class IntentRow(NamedTuple):
@@ -107,12 +125,15 @@ class QueuedListener(PipelineListener):
     report_key = "listener"
     wants_images = False
 
-    def __init__(self, *, queue_items: int = QUEUE_ITEMS, image_hz: float | None = None, frame_every: int = 1) -> None:
+    def __init__(self, *, queue_items: int = QUEUE_ITEMS, image_hz: float | None = None, frame_every: int = 1,
+                 nice: int = WORKER_NICE) -> None:
         if queue_items < 1:
             raise ValueError(f"queue_items must be >= 1, got {queue_items}")
         self.queue_items = int(queue_items)
         self.image_hz = image_hz
         self.frame_every = max(1, int(frame_every))
+        self.nice = int(nice)
+        self.worker_nice: int | None = None  # the worker thread's niceness, once it runs
         self._q: deque[tuple[str, Any]] = deque()
         self._drop_lock = threading.Lock()
         self.dropped: dict[str, int] = {}
@@ -253,6 +274,7 @@ class QueuedListener(PipelineListener):
             ring.release(slot)
 
     def _run(self) -> None:
+        self.worker_nice = lower_thread_priority(self.nice)
         try:
             try:
                 self.start(self.pipe)
@@ -302,6 +324,7 @@ class QueuedListener(PipelineListener):
             dropped = dict(self.dropped)
         return {"queue_items": self.queue_items, "queued": self.queued, "max_depth": self.max_depth,
                 "dropped": sum(dropped.values()), "dropped_by_kind": dropped, "after_end": self.after_close,
+                "worker_nice": self.worker_nice,
                 "images": self.images, "images_missed": self.images_missed, "errors": list(self.errors),
                 "error_count": self.error_count}
 

@@ -271,5 +271,5 @@ class RerunView(QueuedListener):
                 "logged": self.logged, "frame_every": self.frame_every, "image_hz": self.image_hz,
                 "dropped": q["dropped"], "dropped_by_kind": q["dropped_by_kind"],
                 "queue": {"items": q["queue_items"], "queued": q["queued"], "max_depth": q["max_depth"],
-                      "after_end": q["after_end"]},
+                      "after_end": q["after_end"], "worker_nice": q["worker_nice"]},
                 "images": q["images"], "images_missed": q["images_missed"], "errors": q["errors"], "error_count": q["error_count"]}
