@@ -127,13 +127,13 @@ def _use_zstd_level(level: int) -> None:
                                              prosthand_level=level)
 
 
-class McapOut:
+class McapOut:  # 1 MiB chunks (mcap's default): the GIL-held copies at a chunk's end stay short
     """An MCAP file being written: channels registered on first use (protobuf classes with
     their descriptor sets, or JSON with a JSON schema), messages in non-decreasing log
     time, counted per topic. Thread-safe (one lock); the session recorder writes from one
     thread anyway."""
 
-    def __init__(self, path: str | Path, *, compression: str = "zstd", chunk_size: int = 4 << 20,
+    def __init__(self, path: str | Path, *, compression: str = "zstd", chunk_size: int = 1 << 20,
                  profile: str = "", overwrite: bool = True) -> None:
         require_mcap()
         from mcap.writer import CompressionType, Writer

@@ -3,8 +3,8 @@
 The hooks (``rt.session.listeners``) run on the loop thread (``on_event`` on any thread) and
 must return at once. Here each hook copies the few numbers it needs into a small tuple and
 appends it to a bounded queue; when the queue is full the item is dropped and counted per
-channel (never a wait). The worker thread (``WORKER_NICE`` steps nicer than the process,
-so the loop thread wins the CPU when both want it) drains the queue and, when the listener wants
+channel (never a wait). The worker thread (``nice`` steps nicer than the process; 0 by
+default, see ``WORKER_NICE``) drains the queue and, when the listener wants
 images, takes the newest camera frame from the pipeline's ``FrameRing`` itself
 (``acquire_latest`` / ``release``, like the detector worker: no frame is copied on the loop
 thread) at most ``image_hz`` times a second of capture time, and hands it to ``image``
@@ -29,7 +29,11 @@ from rt.session.listeners import FrameSnapshot, PipelineListener
 
 QUEUE_ITEMS = 1 << 15  # items the queue holds (a frame of a 90 Hz session is one item)
 IDLE_S = 0.004  # the worker's wait when there is nothing to do
-WORKER_NICE = 10  # the worker thread's niceness above the process's: the loop thread wins the CPU
+# the worker thread's niceness above the process's. 0: a niced worker was measured worse on
+# the 2-core target (90 Hz SIL profile, 2 pairs: 203-216 deadline misses niced by 10 against
+# 172-175 not niced, 109-164 without a recorder): it is descheduled while it holds the GIL
+# the loop thread waits for (and it records fewer frames)
+WORKER_NICE = 0
 
 
 def lower_thread_priority(nice: int) -> int | None:
