@@ -167,12 +167,12 @@ class Session:
             wait_for(warm_children)  # a cold start that ended early: let them fill the cache
         finally:
             if pipe is not None:
-                if pipe.listeners:
-                    pipe.listeners.on_session_end(pipe)
                 pipe.notifier.stopping()
                 try:
                     self._open_hand(pipe, timeout_s=1.0)  # SIGTERM / end: safe open pose
                 finally:
+                    if pipe.listeners:  # after the safe open, so a recorder has the session's last event
+                        pipe.listeners.on_session_end(pipe)
                     pipe.stop_threads()
                     if pipe.slot >= 0:
                         pipe.ring.release(pipe.slot)
