@@ -117,8 +117,9 @@ def demonstration_from_recording(
     pts = max(near, key=lambda o: o[5].shape[0])[5]
     if pts.shape[0] > CLOUD_POINTS:
         pts = pts[np.sort(np.random.default_rng(0).choice(pts.shape[0], CLOUD_POINTS, replace=False))]
-    frames_file = folder / "frames.jsonl"
-    sha = hashlib.sha256(frames_file.read_bytes()).hexdigest() if frames_file.is_file() else ""
+    # the recording's identity: a folder's frame index, or the recording file itself (.mcap, .bag)
+    source = folder / "frames.jsonl" if folder.is_dir() else folder
+    sha = hashlib.sha256(source.read_bytes()).hexdigest() if source.is_file() else ""
     n = len(t)
     return Demonstration(
         class_name=chosen,
