@@ -98,6 +98,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "fault_recovery_s": Key(NUM, 60.0, "after an error latched in the hand (over-current, over-temperature, "
                                 "stall): how long to keep the hand open and retry CLEAR_ERROR before the "
                                 "session stops (s)", _range(1.0, 3600.0)),
+        "bus_lost_ms": Key(NUM, 80.0, "bus watchdog: no answer for this long since the first unanswered request -> the "
+                           "hand is lost, the safe state is declared and no motion command is written until it "
+                           "answers again; 0 = off (ms)", _range(0.0, 10000.0)),
+        "bus_recovery_s": Key(NUM, 5.0, "after a bus fault (no valid reply): how long to wait for the hand to answer "
+                              "again before the session stops (s)", _range(0.1, 3600.0)),
     },
     "library": {
         "path": Key(str, "", "gesture library JSON; empty = the shipped default library"),

@@ -104,9 +104,11 @@ def _merge(base: dict[str, dict[str, Any]], extra: dict[str, dict[str, Any]]) ->
     return out
 
 
-def run_unit(args: tuple[Unit, str | None, dict[str, dict[str, Any]]]) -> dict[str, Any]:
-    """One unit in a worker process: a ``--sim --fast`` session with the shadow estimators."""
-    unit, config_path, base_overrides = args
+def run_unit(args: tuple[Any, ...]) -> dict[str, Any]:
+    """One unit in a worker process: a ``--sim --fast`` session with the shadow estimators
+    (``args``: unit, config path, overrides[, fault plan])."""
+    unit, config_path, base_overrides = args[:3]
+    faults = args[3] if len(args) > 3 else None
     from rt.bench.shadow import ShadowIntent
     from rt.config import load_config
     from rt.session import RunOptions, Session
@@ -114,7 +116,8 @@ def run_unit(args: tuple[Unit, str | None, dict[str, dict[str, Any]]]) -> dict[s
     cfg = load_config(config_path, overrides=_merge(base_overrides, unit.overrides))
     shadow = ShadowIntent(cfg.intent, unit.shadows)
     t0 = time.perf_counter()
-    s = Session(cfg, RunOptions(sim=True, fast=True, trials=unit.trials, seed=unit.seed, progress=False, plots=False),
+    s = Session(cfg, RunOptions(sim=True, fast=True, trials=unit.trials, seed=unit.seed, progress=False, plots=False,
+                                faults=faults, emulated_hand=True),
                 out=io.StringIO(), err=io.StringIO(), listeners=[shadow])
     report = s.run()
     wall = time.perf_counter() - t0
@@ -128,8 +131,11 @@ def run_unit(args: tuple[Unit, str | None, dict[str, dict[str, Any]]]) -> dict[s
                 traces.append({"intended": tr["intended"], "success": tr["success"], "r2": tr["r2"],
                                "doc_pct": tt.doc_pct.tolist(), "target_deg": tt.target_deg.tolist(),
                                "actual_deg": tt.actual_deg.tolist()})
+    saf = report["safety"]
+    safety = {k: saf[k] for k in ("commands_out_of_range", "stale_commands", "bus_losses", "camera_losses")}
+    safety["faults_seen"] = {k: v for k, v in saf["faults_seen"].items() if k != "injected"}
     return {"index": unit.index, "condition": unit.condition, "trials": trials, "traces": traces,
-            "sim_s": s.clock.now_ns() * 1e-9, "wall_s": wall}
+            "sim_s": s.clock.now_ns() * 1e-9, "wall_s": wall, "safety": safety}
 
 
 def _mean(xs: list[float]) -> float | None:
@@ -193,7 +199,8 @@ def aggregate(results: list[dict[str, Any]], default_method: str) -> dict[str, A
 
 
 def run_bench(out: Path, trials: int = 10, jobs: int = 2, seed: int = 0, config: str | None = None,
-              progress: bool = True, base_overrides: dict[str, dict[str, Any]] | None = None) -> dict[str, Any]:
+              progress: bool = True, base_overrides: dict[str, dict[str, Any]] | None = None,
+              faults: Any = None) -> dict[str, Any]:
     """Run the protocol, write ``bench.json``, ``bench.md`` and the PNG figures into ``out``."""
     from rt.bench.figures import write_figures, write_markdown
     from rt.config import load_config
@@ -217,7 +224,7 @@ def run_bench(out: Path, trials: int = 10, jobs: int = 2, seed: int = 0, config:
         bar = tqdm(total=sum(u.trials for u in units), desc="bench paper", unit="trial")
     t0 = time.perf_counter()
     results: list[dict[str, Any]] = []
-    work = [(u, config, overrides) for u in units]
+    work = [(u, config, overrides, faults) for u in units]
     if jobs == 1:
         for w in work:
             results.append(run_unit(w))
@@ -259,6 +266,16 @@ def run_bench(out: Path, trials: int = 10, jobs: int = 2, seed: int = 0, config:
             "evidence (docs/bench.md)",
         ],
     }
+    if faults is not None:
+        total: dict[str, Any] = {"commands_out_of_range": 0, "stale_commands": 0, "bus_losses": 0, "camera_losses": 0,
+                                 "faults_seen": {}}
+        for r in results:
+            for k in ("commands_out_of_range", "stale_commands", "bus_losses", "camera_losses"):
+                total[k] += r["safety"][k]
+            for k, v in r["safety"]["faults_seen"].items():
+                total["faults_seen"][k] = total["faults_seen"].get(k, 0) + v
+        doc["faults"] = {"plan": faults.describe(), "safety": total}
+        doc["notes"].append(f"fault injection in every session: {faults.describe()}")
     traces = [t for r in sorted(results, key=lambda r: r["index"]) for t in r["traces"]]
     figures = write_figures(doc, traces, out)
     doc["figures"] = [p.name for p in figures]

@@ -28,7 +28,9 @@ worker processes, and writes into DIR (docs/bench.md has the protocol and every 
   *.png        intent_accuracy.png, grasp.png, angles_per_object.png
 
 The same seed gives the same bench.json (wall times aside), whatever --jobs is. Every figure
-is SIMULATED (SIL); the paper's are real. Exit status 0, or 1 with a one-line reason."""
+is SIMULATED (SIL); the paper's are real. --bus-faults / --camera-faults / --detector-faults
+inject faults into every worker session (bench.json "faults": the plan and the summed
+safety figures). Exit status 0, or 1 with a one-line reason."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -45,6 +47,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     q.add_argument("--config", default=None, help="TOML config (default: built-in defaults)")
     q.add_argument("--no-progress", action="store_true", help="no progress bar")
     q.add_argument("--json", action="store_true", help="print bench.json to stdout")
+    from rt.commands.run import add_fault_flags
+
+    add_fault_flags(q)  # every worker session gets them (--fast: stall-ms is refused)
     q.set_defaults(func=run_paper)
     p.set_defaults(func=lambda args: _usage(p))
 
@@ -56,12 +61,13 @@ def _usage(p: argparse.ArgumentParser) -> int:
 
 def run_paper(args: argparse.Namespace) -> int:
     from rt.bench.paper import SPACINGS, run_bench
+    from rt.commands.run import fault_plan
     from rt.runtime.jsonout import json_safe
 
     if args.out.exists() and not args.out.is_dir():
         raise ProsthandError(f"--out {args.out}: exists and is not a folder")
     doc = run_bench(args.out, trials=args.trials, jobs=args.jobs, seed=args.seed, config=args.config,
-                    progress=not args.no_progress)
+                    progress=not args.no_progress, faults=fault_plan(args, fast=True))
     if args.json:
         print(json.dumps(json_safe(doc)))
         return 0

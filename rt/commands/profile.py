@@ -7,6 +7,7 @@ import json
 import sys
 from pathlib import Path
 
+from rt.commands.run import add_fault_flags, fault_plan
 from rt.config import load_config
 from rt.errors import ProsthandError
 
@@ -15,7 +16,9 @@ JSON_KEYS = (
     '"recording:PATH", "rate_hz", "frames", "budget_ms", "deadline_misses", "misses_by_stage", "skipped_slots", "frame_ms": '
     '{n, p50_ms, p95_ms, p99_ms, max_ms, mean_ms}, "per_stage": {stage: {n, p50_ms, p95_ms, p99_ms, max_ms, '
     'mean_ms}}, "frame_to_command_ms": {...}, "detector": {runs, rate_hz_achieved, cost_ms{...}}, "hand_bus": '
-    '{...}, "startup": {...}, "jitter": {...}, "histogram_png": PATH | null}'
+    '{...}, "startup": {...}, "jitter": {...}, "safety": {...} (report.json safety), "stopped_reason", '
+    '"histogram_png": PATH | null}. Exit status 0; 1 with a one-line reason; 3 when a hand fault did not clear, 4 '
+    'when the hand stopped answering (as prosthand run; the document is printed all the same)'
 )
 
 
@@ -37,6 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=None, help="SIL seed")
     p.add_argument("--report", type=Path, default=None, metavar="DIR", help="write profile.json and latency.png")
     p.add_argument("--json", action="store_true", help="print the JSON document")
+    p.add_argument("--emulated-hand", action="store_true",
+                   help="--sim: the SIL's own emulated hand even when hand.port is set")
+    add_fault_flags(p)
     p.set_defaults(func=run)
 
 
@@ -56,7 +62,8 @@ def run(args: argparse.Namespace) -> int:
     print(head, file=sys.stderr if args.json else sys.stdout, flush=True)
     sim = args.recording is None
     opts = RunOptions(sim=sim, recording=args.recording, rate_hz=args.rate, seed=args.seed, max_frames=args.frames,
-                      trials=None if not sim else 10**6, progress=False, max_trial_s=12.0)
+                      trials=None if not sim else 10**6, progress=False, max_trial_s=12.0,
+                      faults=fault_plan(args, fast=False), emulated_hand=args.emulated_hand)
     session = Session(cfg, opts, out=sys.stderr)
     report = session.run()
     lat = report["latency"]
@@ -76,6 +83,8 @@ def run(args: argparse.Namespace) -> int:
         "hand_bus": report["hand_bus"],
         "startup": report["startup"],
         "jitter": report["jitter"],
+        "safety": report["safety"],
+        "stopped_reason": report["stopped_reason"],
         "histogram_png": None,
     }
     if args.report is not None:
@@ -84,9 +93,13 @@ def run(args: argparse.Namespace) -> int:
                            title=f"{doc['source']}, {doc['rate_hz']} Hz, {host['cpu_model']}, {host['cores']} cores")
         doc["histogram_png"] = str(png.resolve())
         write_json(args.report / "profile.json", doc)
+    code = 0
+    if report.get("stopped_reason"):
+        print(f"prosthand profile: session stopped early: {report['stopped_reason']}", file=sys.stderr)
+        code = 4 if session.stopped_cause == "bus_lost" else 3
     if args.json:
         print(json.dumps(json_safe(doc)))
-        return 0
+        return code
     print(f"{doc['source']}: {doc['frames']} frames at {doc['rate_hz']} Hz, budget {doc['budget_ms']:.2f} ms, "
           f"deadline misses {doc['deadline_misses']}, skipped slots {doc['skipped_slots']}")
     print(f"{'stage':<12}{'p50 ms':>10}{'p95 ms':>10}{'p99 ms':>10}{'max ms':>10}")
@@ -96,9 +109,13 @@ def run(args: argparse.Namespace) -> int:
     det = doc["detector"]
     print(f"detector: {det['runs']} runs, {_f(det['rate_hz_achieved'])} Hz achieved "
           f"(config {det['rate_hz_config']:g} Hz), p50 {_f(det['cost_ms']['p50_ms'])} ms")
+    saf = doc["safety"]
+    print(f"safety: out-of-range commands {saf['commands_out_of_range']}, stale commands {saf['stale_commands']}, "
+          f"bus losses {saf['bus_losses']} (to safe {_f(saf['bus_loss_to_safe_ms'])} ms), camera losses "
+          f"{saf['camera_losses']} (to hold {_f(saf['camera_loss_to_hold_ms'])} ms)")
     if doc["histogram_png"]:
         print(f"histogram: {doc['histogram_png']}")
-    return 0
+    return code
 
 
 def _f(x: float | None) -> str:

@@ -22,11 +22,43 @@ REPORT_KEYS_HELP = (
     "per_stage{stage: {n, p50_ms, p95_ms, p99_ms, max_ms, mean_ms}}, host_frame_ms{...}, frame_to_command_ms{...} "
     "(null with --fast: a simulated clock has no latency), misses_by_stage}, hand_bus{frames, "
     "retries, errors, timeouts, ..., hand_faults, clear_errors, max_temp_c}, detector{...}, degrade{...}, jitter{...}, "
-    "rig{kind, camera, detector, hand, simulated_camera, simulated_detector, emulated_hand, ground_truth}, selftest{ok, checks}, startup{process_to_first_command_s, ...}, stopped_reason, wall_s, events{counts, log}, "
+    "rig{kind, camera, detector, hand, simulated_camera, simulated_detector, emulated_hand, ground_truth}, selftest{ok, checks}, startup{process_to_first_command_s, ...}, "
+    "safety{bus_lost_ms, bus_loss_to_safe_ms, bus_lost_at_end, mute_to_safe_ms, bus_losses, bus_losses_recovered, "
+    "bus_loss_recovered_max_ms, commands_held_while_lost, camera_loss_to_hold_ms, camera_loss_to_hold_ms_mean, camera_losses, "
+    "commands_during_camera_loss, commands_out_of_range, stale_commands, corrupted_replies_accepted, faults_seen{bus_timeouts, "
+    "bus_checksum_errors, bus_retries, bus_failed_transactions, bus_mismatched_replies, bus_faults, bus_losses, hand_faults, "
+    "camera_errors, camera_losses, frames_without_new_camera_frame, detector_errors, injected{plan, bus, camera, detector}}, ok}, "
+    "stopped_reason, wall_s, events{counts, log}, "
     "plots[]. With --report DIR the session also writes DIR/trials.jsonl and DIR/events.jsonl as it runs. "
     "Exit status: 0; 1 with a one-line reason on bad input or a failed start-up; 2 on a usage error; 3 when a hand fault did not "
-    "clear within hand.fault_recovery_s (the report is written all the same)"
+    "clear within hand.fault_recovery_s; 4 when the hand stopped answering (a mute bus) and did not answer again within "
+    "hand.bus_recovery_s (3 and 4: the report is written all the same)"
 )
+
+FAULTS_HELP = (
+    "Fault injection (rt/rigs/faults.py, docs/runtime.md 'Faults'), armed when the loop starts, deterministic for --seed"
+)
+
+
+def add_fault_flags(p: argparse.ArgumentParser) -> None:
+    """--bus-faults, --camera-faults, --detector-faults (run, profile, bench paper)."""
+    g = p.add_argument_group("fault injection", FAULTS_HELP)
+    g.add_argument("--bus-faults", default=None, metavar="SPEC",
+                   help="corrupt=P,drop=P,latency-ms=X,mute-after-s=T on the hand link (SIL or a real hand): P = per "
+                   "reply; corrupt flips a byte of the reply (the checksum rejects it), drop loses it, latency delays "
+                   "every reply, mute: nothing answers from T s on")
+    g.add_argument("--camera-faults", default=None, metavar="SPEC",
+                   help="drop=P,blackout-after-s=T,blackout-s=D[,blackout-every-s=E]: dropped frames, a blackout "
+                   "(reads time out) of D s at T s, repeated every E s")
+    g.add_argument("--detector-faults", default=None, metavar="SPEC",
+                   help="error=P,stall-ms=X[,stall-p=Q]: a detector run raises with probability P; stalls X ms "
+                   "(with probability Q, default 1; real clock only)")
+
+
+def fault_plan(args: argparse.Namespace, fast: bool):  # noqa: ANN201 - rt.rigs.faults.FaultPlan | None
+    from rt.rigs.faults import plan_from_flags
+
+    return plan_from_flags(args.bus_faults, args.camera_faults, args.detector_faults, fast=fast)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -64,6 +96,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print report.json to stdout at the end")
     p.add_argument("--exit-after-first-command", action="store_true",
                    help="start-up measurement: stop once the first command reached the hand")
+    p.add_argument("--emulated-hand", action="store_true",
+                   help="with --sim: the SIL's own emulated hand even when hand.port is set (without it, --sim drives "
+                   "the hand on hand.port, real time only)")
+    add_fault_flags(p)
     p.add_argument("--exit-after-first-detection", action="store_true",
                    help="start-up measurement: stop once the hand was commanded and the detector gave its first "
                         "result (a cold start defers the detector: startup.process_to_first_detection_s)")
@@ -81,8 +117,12 @@ def run(args: argparse.Namespace) -> int:
         raise ProsthandError(f"--every {args.every}: must be >= 1")
     if args.trials is not None and args.trials < 1:
         raise ProsthandError(f"--trials {args.trials}: must be >= 1")
+    faults = fault_plan(args, fast=args.fast)
     forced = None
-    if args.sim:
+    if args.sim and cfg.hand.port and not args.emulated_hand:
+        first = (f"prosthand run: SIL world (--sim): simulated camera and scene, the hand on hand.port = "
+                 f"{cfg.hand.port} (a real hand moves; --emulated-hand uses the SIL's emulated hand instead)")
+    elif args.sim:
         first = "prosthand run: SIL world (--sim): simulated camera and scene, emulated hand on a pty"
     else:
         ok, why = camera_available(cfg)
@@ -100,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
         stall_stage=args.inject_stage, layout=args.layout, max_trial_s=args.max_trial_s,
         exit_after_first_command=args.exit_after_first_command,
         exit_after_first_detection=args.exit_after_first_detection, progress=not args.no_progress and not args.json,
-        forced_sim_reason=forced,
+        forced_sim_reason=forced, faults=faults, emulated_hand=args.emulated_hand,
     )
     session = Session(cfg, opts, out=sys.stderr if args.json else sys.stdout)
     report = session.run()
@@ -130,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
         print(where, file=sys.stderr if args.json else sys.stdout)
     if report.get("stopped_reason"):
         print(f"prosthand run: session stopped early: {report['stopped_reason']}", file=sys.stderr)
-        return 3
+        return 4 if session.stopped_cause == "bus_lost" else 3
     return 0
 
 

@@ -8,14 +8,25 @@ Three ways to get one, all speaking the hand's real wire protocol through the re
   bytes are not paced; a recording profiled without ``hand.port``: real time);
 - ``HandLink.emulated_process``: the emulator in its own process (real-time SIL,
   ``rt.rigs.sil_hand``), like separate hardware;
-- ``HandLink.configured``: the hand on ``[hand] port`` (serial or CAN).
+- ``HandLink.configured``: the hand on ``[hand] port`` (serial or CAN): a real hand, or an
+  emulator some other process serves (``prosthand hand emulate --link PATH``). In a SIL
+  session (``run --sim`` with ``hand.port`` set) the world sees it through
+  ``ReadBackModel``: its angles and forces come from the bus read-back, and the world's
+  contact cannot be applied to it (a real object, or the emulator's ``--obstacle``, stops
+  its fingers).
+
+Fault injection (``rt.rigs.faults``) wraps ``hand.link`` (the client's transport) after the
+link is open, the same way for all three.
 """
 
 from __future__ import annotations
 
 import tempfile
+import threading
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from rt.errors import ProsthandError
 
@@ -71,12 +82,14 @@ class HandLink:
                    True, server.model, server, tmp)
 
     @classmethod
-    def configured(cls, hand_cfg: Any, angle_map: Any, source: str = "<config>") -> HandLink:
-        """The hand on ``[hand] port``."""
+    def configured(cls, hand_cfg: Any, angle_map: Any, source: str = "<config>", sil: bool = False) -> HandLink:
+        """The hand on ``[hand] port``; ``sil``: for the SIL world (``model`` = a ``ReadBackModel``)."""
         if not hand_cfg.port:
             raise ProsthandError(f"{source}: hand.port is empty: configure the hand's serial port (or use --sim)")
         hand = _open(hand_cfg.port, hand_cfg, angle_map, hand_cfg.transport, None)
-        return cls(hand, f"RH56 on {hand_cfg.port} ({hand_cfg.transport}, {hand_cfg.protocol} protocol)", False)
+        what = "hand on hand.port (a real RH56 or an external emulator)" if sil else "RH56"
+        return cls(hand, f"{what} {hand_cfg.port} ({hand_cfg.transport}, {hand_cfg.protocol} protocol)", False,
+                   ReadBackModel() if sil else None)
 
     def close(self) -> None:
         """Close the client, stop the emulator, remove the link folder (never raises)."""
@@ -98,6 +111,40 @@ class HandLink:
             except OSError:
                 pass
             self.tmp = None
+
+
+class _Params:
+    stall_force_raw = 1000.0  # HandModelParams default: the motor cannot push harder
+
+
+class ReadBackModel:
+    """The SIL world's view of a hand it does not own (``hand.port``): ``angle`` / ``force``
+    (register units) from the latest bus read-back (``state_source() -> (angle_raw[6],
+    force_raw[6])``, set by the rig); ``set_contact`` cannot reach that hand: it is counted
+    (``contact_updates``) and otherwise ignored."""
+
+    params = _Params()
+
+    def __init__(self) -> None:
+        self.lock = threading.RLock()
+        self.state_source: Any = None
+        self.contact_updates = 0
+
+    def _state(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.state_source is None:
+            return np.full(6, 1000.0), np.zeros(6)
+        return self.state_source()
+
+    @property
+    def angle(self) -> np.ndarray:
+        return self._state()[0]
+
+    @property
+    def force(self) -> np.ndarray:
+        return self._state()[1]
+
+    def set_contact(self, contact_raw: Any, stiffness_n_per_unit: Any = 2.0) -> None:
+        self.contact_updates += 1
 
 
 def _open_served(server: Any, link: Path, hand_cfg: Any, angle_map: Any, timeout_s: float | None) -> Any:

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from rt.camera.base import Frame
+from rt.errors import ProsthandError
 from rt.rigs.base import FoundObject, GraspVerdict, Rig, RigInfo, TrialScene
 from rt.runtime.clock import MonotonicClock, SimClock
 from rt.runtime.hand_io import HandFeedback
@@ -82,7 +83,8 @@ class SilRig(Rig):
     """See the module docstring. ``fast``: lockstep on a ``SimClock`` (deterministic for a
     seed); ``layout``: None = config ``sim.layout``."""
 
-    def __init__(self, cfg: Any, *, fast: bool, rate_hz: int, seed: int, layout: str | None = None) -> None:
+    def __init__(self, cfg: Any, *, fast: bool, rate_hz: int, seed: int, layout: str | None = None,
+                 hand_port: str | None = None) -> None:
         from calib.angle_map import AngleMap
         from rt.perception.objects import ObjectEstimator
         from rt.sim.camera import SimCamera
@@ -91,6 +93,13 @@ class SilRig(Rig):
 
         self.cfg = cfg
         self.seed = int(seed)
+        # the hand on [hand] port instead of the SIL's own emulator (run --sim with hand.port set)
+        self.hand_port = hand_port or None
+        if self.hand_port and fast:
+            raise ProsthandError(
+                f"{cfg.source}: hand.port = {self.hand_port!r} with --sim --fast: the hand on that port runs in real "
+                "time and cannot follow the simulated clock; drop --fast to drive it in the SIL world, or add "
+                "--emulated-hand to use the SIL's own emulated hand")
         self.clock = SimClock() if fast else MonotonicClock()
         self.lead_ns = 5_000_000 if fast else 2_000_000
         self.render_width = int(cfg.camera.width)
@@ -118,7 +127,10 @@ class SilRig(Rig):
         from rt.rigs.hand_link import HandLink
 
         hand_cfg = self.cfg.hand
-        if self.clock.simulated:
+        if self.hand_port:
+            # a real hand or an external emulator on hand.port: the world reads it back over the bus
+            self.link = HandLink.configured(hand_cfg, self.angle_map, source=self.cfg.source, sil=True)
+        elif self.clock.simulated:
             # lockstep: the emulator's physics run on the session's SimClock, so it stays in process
             self.link = HandLink.emulated_in_process(hand_cfg, self.angle_map, seed=self.seed, clock=self.clock,
                                                      timeout_s=max(float(hand_cfg.timeout_s), 0.5))
@@ -126,6 +138,7 @@ class SilRig(Rig):
             # real time: the emulated hand in its own process, like real hardware (rt.rigs.sil_hand)
             self.link = HandLink.emulated_process(hand_cfg, self.angle_map, seed=self.seed)
         self.hand = self.link.hand
+        self.hand_description = self.link.description  # report.json rig.hand, also after close()
         self.model = self.link.model
         if hasattr(self.model, "state_source"):
             self.model.state_source = self._read_back_state
@@ -136,10 +149,17 @@ class SilRig(Rig):
         self.hand_io = hand_io
 
     def describe(self) -> RigInfo:
+        notes = [*SIL_NOTES, self.sim_detector.description]
+        if self.hand_port:
+            notes[1] = (f"the hand is the one on hand.port = {self.hand_port} (a real RH56 or an emulator another "
+                        "process serves), driven through the InspireHand bridge; the SIL world's contact cannot reach "
+                        "it: the simulated object does not stop its fingers (a real object or the emulator's "
+                        "--obstacle does), and the world judges grasps from its read-back")
         return RigInfo(kind="sil", camera="SIMULATED D455 (rt.sim ray-cast world)", detector=self.sim_detector.description,
-                       hand=self.link.description if self.link is not None else "EMULATED RH56",
-                       simulated_camera=True, simulated_detector=True, emulated_hand=True, ground_truth=True,
-                       notes=[*SIL_NOTES, self.sim_detector.description])
+                       hand=getattr(self, "hand_description", None) or (
+                           f"hand on hand.port {self.hand_port}" if self.hand_port else "EMULATED RH56"),
+                       simulated_camera=True, simulated_detector=True, emulated_hand=not self.hand_port,
+                       ground_truth=True, notes=notes)
 
     def selftest_checks(self) -> list[tuple[str, Callable[[], str]]]:
         from rt.runtime.selftest import check_hand

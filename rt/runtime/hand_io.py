@@ -13,7 +13,18 @@ Safety rules enforced here, at the moment of writing:
   even if the bus thread itself was delayed;
 - bus errors (``firmware_bridge`` errors, ``OSError``) are events, never crashes; after
   ``fault_after`` consecutive failed cycles the link is ``faulted`` (event ``hand.bus_fault``)
-  until a cycle succeeds again (``hand.bus_recovered``).
+  until a cycle succeeds again (``hand.bus_recovered``);
+- bus watchdog (``bus_lost_ms`` > 0): when no bus operation has been answered for
+  ``bus_lost_ms`` since the first request after the last answered one, or when a bus fault
+  is confirmed first, the hand is *lost* (event ``hand.bus_lost`` with ``by`` = watchdog |
+  bus_fault, ``HandFeedback.lost``): the safe state is declared at once and
+  no ``track`` command is written until the hand answers again (``hand.bus_back``); the
+  safe poses (safe_stop, safe_open) are still tried. Real time: a watchdog thread declares
+  it while the hand thread waits in its timeouts; lockstep: checked at each cycle. The
+  episodes (first unanswered request, declared, back) are kept for report.json ``safety``;
+- every command that reaches the write is checked against the hand's limits (the angle
+  map's range, ``commands_out_of_range``) and, for ``track`` commands, against the frame
+  age budget (``stale_written``); both must stay 0 (report.json ``safety``).
 
 ``lockstep=True`` runs no thread: the owner calls ``cycle()`` at a fixed point of each frame,
 so a ``SimClock`` run is reproducible bit for bit.
@@ -120,6 +131,7 @@ class HandFeedback:
     # the hand's own health (ERROR bits, TEMP), read with the status; zeros / NaN until read
     errors: np.ndarray = field(default_factory=lambda: np.zeros(6, dtype=np.int64))
     temp_c: np.ndarray = field(default_factory=lambda: np.full(6, np.nan))
+    lost: bool = False  # the bus watchdog declared the hand lost (no answer for bus_lost_ms)
 
     @property
     def hand_fault(self) -> bool:
@@ -139,6 +151,7 @@ class HandFeedback:
         out.t_ns = self.t_ns
         out.cycles = self.cycles
         out.faulted = self.faulted
+        out.lost = self.lost
         return out
 
 
@@ -156,6 +169,9 @@ class HandIO:
         fault_after: int = 3,
         log_capacity: int = 1 << 16,
         thread_init: Callable[[], Any] | None = None,
+        bus_lost_ms: float = 0.0,
+        limits: tuple[np.ndarray, np.ndarray] | None = None,
+        stale_ns: int | None = None,
     ) -> None:
         self.hand = hand
         self.thread_init = thread_init  # run first in the hand thread (e.g. SCHED_FIFO)
@@ -194,6 +210,26 @@ class HandIO:
         self.last_written_seq = -1
         self.last_written: HandCommand | None = None
         self.first_write_boottime_s: float | None = None  # CLOCK_BOOTTIME of the first write
+        # bus watchdog (module docstring): -1 = no request waiting for an answer
+        self.bus_lost_ns = int(round(float(bus_lost_ms) * 1e6))
+        self._busy_since_ns = -1
+        self.lost = False
+        self.bus_losses = 0
+        self.held_while_lost = 0  # track commands not written while the hand was lost
+        self.loss_episodes: list[dict[str, int | None]] = []  # the first 50 and the latest
+        self._watch_lock = threading.Lock()
+        self._watch_stop = threading.Event()
+        self._watch_thread: threading.Thread | None = None
+        # the checks at the write (report.json safety)
+        if limits is None:
+            cal = getattr(hand, "calibration", None)
+            if cal is not None and hasattr(cal, "alpha_min_rad"):
+                limits = (np.asarray(cal.alpha_min_rad, dtype=float), np.asarray(cal.alpha_max_rad, dtype=float))
+        self._limits = None if limits is None else (np.asarray(limits[0], dtype=float) - 1e-9,
+                                                    np.asarray(limits[1], dtype=float) + 1e-9)
+        self.stale_ns = int(max_age_ns if stale_ns is None else stale_ns)
+        self.out_of_range = 0
+        self.stale_written = 0
         # preallocated logs
         cap = int(log_capacity)
         self.log_capacity = cap
@@ -214,13 +250,21 @@ class HandIO:
         self._running = True
         self._thread = threading.Thread(target=self._run, name="hand-io", daemon=True)
         self._thread.start()
+        if self.bus_lost_ns > 0:
+            self._watch_stop.clear()
+            self._watch_thread = threading.Thread(target=self._watch, name="hand-watchdog", daemon=True)
+            self._watch_thread.start()
 
     def stop(self, timeout_s: float = 2.0) -> None:
         self._running = False
         self.mailbox.wake()
+        self._watch_stop.set()
         if self._thread is not None:
             self._thread.join(timeout_s)
             self._thread = None
+        if self._watch_thread is not None:
+            self._watch_thread.join(timeout_s)
+            self._watch_thread = None
 
     def __enter__(self) -> HandIO:
         self.start()
@@ -274,7 +318,64 @@ class HandIO:
         self._clear_requested = True
         self.mailbox.wake()
 
+    # -- bus watchdog ------------------------------------------------------------------------
+    def _begin_op(self) -> None:
+        if self._busy_since_ns < 0:
+            self._busy_since_ns = self.clock.now_ns()
+
+    def _op_ok(self) -> None:
+        self._busy_since_ns = -1
+        if self.lost:
+            with self._watch_lock:
+                if not self.lost:
+                    return
+                self.lost = False
+                now = self.clock.now_ns()
+                ep = self.loss_episodes[-1]
+                ep["back_ns"] = now
+            with self._lock:
+                self._fb.lost = False
+            self.events.log(now, "hand.bus_back", lost_ms=round((now - int(ep["unanswered_ns"] or 0)) * 1e-6, 3))
+
+    def _check_lost(self, by: str = "watchdog") -> None:
+        """Declare the hand lost when a request has waited ``bus_lost_ms`` for an answer
+        (``by="bus_fault"``: at once, the failed cycles already said so)."""
+        since = self._busy_since_ns
+        if since < 0 or self.lost:
+            return
+        now = self.clock.now_ns()
+        if by == "watchdog" and (self.bus_lost_ns <= 0 or now - since < self.bus_lost_ns):
+            return
+        with self._watch_lock:
+            if self.lost or self._busy_since_ns != since:
+                return
+            self.lost = True
+            self.bus_losses += 1
+            ep: dict[str, int | None] = {"unanswered_ns": since, "declared_ns": now, "back_ns": None}
+            if len(self.loss_episodes) >= 100:  # bounded: the first 50 and the latest 50
+                del self.loss_episodes[50]
+            self.loss_episodes.append(ep)
+        with self._lock:
+            self._fb.lost = True
+        self.events.log(now, "hand.bus_lost", unanswered_ms=round((now - since) * 1e-6, 3),
+                        bus_lost_ms=round(self.bus_lost_ns * 1e-6, 3), by=by)
+
+    def _watch(self) -> None:
+        """Real time: declare a lost hand while the hand thread waits in its timeouts."""
+        period = self.bus_lost_ns
+        while not self._watch_stop.is_set():
+            since = self._busy_since_ns
+            wait = period // 2
+            if since >= 0 and not self.lost:
+                due = since + period - self.clock.now_ns()
+                if due <= 0:
+                    self._check_lost()
+                else:
+                    wait = due
+            self._watch_stop.wait(max(wait, 100_000) * 1e-9)
+
     def _cycle(self, cmd: HandCommand | None) -> None:
+        self._check_lost()
         ok = True
         if self._clear_requested:
             self._clear_requested = False
@@ -291,10 +392,12 @@ class HandIO:
             self.consecutive_errors = 0
         else:
             self.consecutive_errors += 1
+            self._check_lost()
             if not self.faulted and self.consecutive_errors >= self.fault_after:
                 self.faulted = True
                 self.faults += 1
                 self.events.log(self.clock.now_ns(), "hand.bus_fault", consecutive_errors=self.consecutive_errors)
+                self._check_lost(by="bus_fault")  # a confirmed fault is a loss too, if the watchdog was slower
         with self._lock:
             self._fb.faulted = self.faulted
 
@@ -305,15 +408,34 @@ class HandIO:
             if self.stale_dropped <= 100:
                 self.events.log(now, "hand.stale_dropped", cmd.frame, age_ms=round((now - cmd.frame_time_ns) * 1e-6, 3))
             return True
+        if cmd.kind == "track" and self.lost:
+            self.held_while_lost += 1  # the safe state is declared: no motion until the hand answers
+            return True
+        lim = self._limits
+        if lim is not None:
+            a = cmd.angles_rad
+            if not (np.all(np.isfinite(a)) and np.all(a >= lim[0]) and np.all(a <= lim[1])):
+                self.out_of_range += 1
+                if self.out_of_range <= 100:
+                    self.events.log(now, "hand.command_out_of_range", cmd.frame, command=cmd.kind,
+                                    angles_deg=[round(float(np.degrees(x)), 3) for x in a])
+        waiting = self._busy_since_ns
+        self._begin_op()
         try:
             self.hand.set_angles_rad(cmd.angles_rad)
         except HandValueError as exc:
+            self._busy_since_ns = waiting  # refused (before the write, or by the hand): no evidence either way
             self.rejected += 1
             self.events.log(now, "hand.command_rejected", cmd.frame, reason=str(exc))
             return True
         except (BridgeError, OSError) as exc:
             self._bus_error("write", exc)
             return False
+        self._op_ok()
+        if cmd.kind == "track" and now - cmd.frame_time_ns > self.stale_ns:
+            self.stale_written += 1
+            if self.stale_written <= 100:
+                self.events.log(now, "hand.stale_written", cmd.frame, age_ms=round((now - cmd.frame_time_ns) * 1e-6, 3))
         written = self.clock.now_ns()
         if self.first_write_boottime_s is None:
             self.first_write_boottime_s = boottime_s()
@@ -334,11 +456,13 @@ class HandIO:
         clear = getattr(self.hand, "clear_errors", None)
         if clear is None:
             return True
+        self._begin_op()
         try:
             clear()
         except (BridgeError, OSError) as exc:
             self._bus_error("clear_errors", exc)
             return False
+        self._op_ok()
         self.clears += 1
         self.events.log(self.clock.now_ns(), "hand.clear_errors", clears=self.clears)
         self._fb_status_due = True
@@ -347,15 +471,23 @@ class HandIO:
     def _read(self) -> bool:
         errors = temp = None
         try:
+            self._begin_op()
             angles = self.hand.read_angles_rad()
-            forces = self.hand.read_forces_n() if self.read_forces else None
+            self._op_ok()
+            forces = None
+            if self.read_forces:
+                self._begin_op()
+                forces = self.hand.read_forces_n()
+                self._op_ok()
             status = None
             if self.cycles % self.status_every == 0 or self._fb_status_due:
                 self._fb_status_due = False
+                self._begin_op()
                 if self._read_health is not None:
                     errors, status, temp = self._read_health()
                 else:
                     status = self.hand.read_status()
+                self._op_ok()
         except (BridgeError, OSError) as exc:
             self._bus_error("read", exc)
             return False
@@ -451,6 +583,11 @@ class HandIO:
             "hand_faults": self.hand_faults,
             "clear_errors": self.clears,
             "max_temp_c": self.max_temp_c,
+            "bus_losses": self.bus_losses,
+            "lost": self.lost,
+            "held_while_lost": self.held_while_lost,
+            "commands_out_of_range": self.out_of_range,
+            "stale_written": self.stale_written,
         }
         hand_stats = getattr(self.hand, "stats", None)
         if callable(hand_stats):

@@ -44,6 +44,7 @@ from rt.runtime.frame_ring import FrameRing
 from rt.runtime.hand_io import HandCommand, HandFeedback, HandIO
 from rt.runtime.jitter import IdleCollector, apply_sched_fifo
 from rt.runtime.loop import FixedRateLoop, Stage, StallInjector
+from rt.runtime.safety import CameraHoldMeter
 from rt.runtime.service import Notifier
 from rt.runtime.workers import CameraGrabber, DetectorWorker
 from rt.session.listeners import FrameSnapshot, Listeners, PipelineListener
@@ -97,7 +98,8 @@ class Pipeline:
                 return apply_sched_fifo(True, int(cfg.loop.sched_priority))
         self.hand_io = HandIO(self.hand, clock, max_age_ns=self.monitor.budget_ns, events=events, lockstep=self.lockstep,
                               poll_s=2.0 / rate_hz,  # commands pace the bus; poll only when they stop
-                              thread_init=fifo)
+                              thread_init=fifo, bus_lost_ms=float(cfg.hand.bus_lost_ms))
+        self.camera_hold = CameraHoldMeter(period)  # report.json safety.camera_loss_to_hold_ms
         self.tracker = MarkerTracker(intr.width, intr.height)
         try:
             self.intent = make_estimator(str(cfg.intent.method), cfg.intent)
@@ -373,6 +375,12 @@ class Pipeline:
         return buf
 
     def _st_command(self, ctx: Any) -> None:
+        seq = self.seq
+        self._post_command(ctx)
+        self.camera_hold.tick(self.clock.now_ns(), self.have_frame, self.frame_ns,
+                              self.seq != seq and ctx.level < Level.SAFE_STOP)
+
+    def _post_command(self, ctx: Any) -> None:
         now = self.clock.now_ns()
         if ctx.level >= Level.SAFE_STOP:
             tr = self.trials.record

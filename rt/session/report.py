@@ -15,6 +15,7 @@ from rt.runtime.events import EventLog
 from rt.runtime.host import cpu_info
 from rt.runtime.loop import percentiles
 from rt.runtime.trial_log import TRIALS_FILE
+from rt.session.safety import safety_section
 
 if TYPE_CHECKING:
     from rt.session.pipeline import Pipeline
@@ -138,6 +139,8 @@ def build_report(session: Session, pipe: Pipeline | None, jitter: dict, selftest
         notes.insert(0, f"no camera/hand for a real session ({opts.forced_sim_reason}): ran the SIL world")
     if session.fast:
         notes.append("--fast: simulated clock (SimClock) in lockstep; same seed -> same trials and results")
+    if session.faults is not None:
+        notes.append(f"fault injection (rt.rigs.faults, armed at the loop's start): {session.faults.plan.describe()}")
     if opts.stall_ms:
         notes.append(f"stall injection: {opts.stall_ms:g} ms in stage {opts.stall_stage!r} every "
                      f"{opts.stall_every} frame(s)")
@@ -164,6 +167,7 @@ def build_report(session: Session, pipe: Pipeline | None, jitter: dict, selftest
         "hand_bus": hand_bus,
         "detector": detector,
         "degrade": mon.summary(),
+        "safety": safety_section(session, pipe),
         "jitter": {**jitter, "hand_thread_sched_fifo": pipe.hand_io.thread_init_result or "off",
                    "idle_gc": pipe.gc.summary()},
         "selftest": selftest.to_dict(),

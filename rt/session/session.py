@@ -64,6 +64,8 @@ class RunOptions:
     progress: bool = True
     plots: bool = True
     forced_sim_reason: str | None = None  # why SIL runs without --sim
+    faults: Any = None  # rt.rigs.faults.FaultPlan: --bus-faults / --camera-faults / --detector-faults
+    emulated_hand: bool = False  # --sim: the SIL's own emulated hand even when hand.port is set
 
 
 class Session:
@@ -82,8 +84,14 @@ class Session:
         seed = int(opts.seed if opts.seed is not None else cfg.sim.seed)
         if rig is None:
             rig = rig_for(cfg, sim=opts.sim or opts.forced_sim_reason is not None, fast=bool(opts.fast),
-                          rate_hz=self.rate, seed=seed, layout=opts.layout, recording=opts.recording)
+                          rate_hz=self.rate, seed=seed, layout=opts.layout, recording=opts.recording,
+                          hand_port=opts.sim and not opts.emulated_hand)
         self.rig = rig
+        self.faults: Any = None  # rt.rigs.faults.FaultInjector: installed on the rig once it is open
+        if opts.faults is not None and opts.faults.any:
+            from rt.rigs.faults import FaultInjector
+
+            self.faults = FaultInjector(opts.faults, rig.clock, seed)
         self.listeners = list(listeners or [])
         self.clock = rig.clock
         self.fast = bool(rig.clock.simulated)
@@ -100,6 +108,7 @@ class Session:
         self.pipe: Pipeline | None = None
         self._stop = False
         self.stopped_reason: str | None = None  # the session ended early on a fault
+        self.stopped_cause: str | None = None  # "hand_fault" | "bus_lost" (rt.commands.run: exit 3 | 4)
 
     def _say(self, text: str) -> None:
         print(text, file=self.out, flush=True)
@@ -129,6 +138,8 @@ class Session:
         pipe: Pipeline | None = None
         try:
             rig.open()
+            if self.faults is not None:
+                self.faults.install(rig)  # wraps the hand link, the camera, detect (before the pipeline uses them)
             pipe = Pipeline(cfg=self.cfg, opts=self.opts, rig=rig, events=events, rate_hz=self.rate,
                             listeners=self.listeners)
             self.pipe = pipe
@@ -155,6 +166,8 @@ class Session:
             first_trial = pipe.begin_trial(0)  # the SIL world needs a scene before the camera runs
             warm_s = pipe.warm_up(warm_children)
             first_trial.t_start_ns = pipe.trials.phase_since_ns = self.clock.now_ns()
+            if self.faults is not None:
+                self.faults.arm(self.clock.now_ns())  # faults count from the loop's start
             pipe.start_threads()
             if bool(self.cfg.loop.gc_freeze):  # everything start-up made is out of the collector's view
                 jitter["gc_freeze"] = apply_gc_freeze(True)
@@ -253,7 +266,9 @@ class Session:
         fb = io.feedback(HandFeedback())
         if not fb.hand_fault and not fb.faulted:
             return True
-        limit_s = float(self.cfg.hand.fault_recovery_s)
+        # an error latched in the hand may need cooling; a hand that stopped answering gets its own, shorter wait
+        limit_s = float(self.cfg.hand.fault_recovery_s if fb.hand_fault else self.cfg.hand.bus_recovery_s)
+        key = "hand.fault_recovery_s" if fb.hand_fault else "hand.bus_recovery_s"
         events = pipe.events
 
         def why() -> str:
@@ -272,7 +287,13 @@ class Session:
                 events.log(self.clock.now_ns(), "hand.recovered", tries=tries,
                            after_s=round((self.clock.now_ns() - t0) * 1e-9, 3))
                 return True
-        self.stopped_reason = f"the hand did not recover within hand.fault_recovery_s = {limit_s:g} s ({why()})"
+        if fb.hand_fault:
+            self.stopped_cause = "hand_fault"
+            self.stopped_reason = f"the hand did not recover within {key} = {limit_s:g} s ({why()})"
+        else:
+            self.stopped_cause = "bus_lost"
+            self.stopped_reason = (f"the hand stopped answering: no valid reply within {key} = {limit_s:g} s "
+                                   f"after a bus fault")
         events.log(self.clock.now_ns(), "hand.not_recovered", reason=self.stopped_reason, tries=tries)
         return False
 
