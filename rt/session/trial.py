@@ -329,7 +329,7 @@ class TrialFlow:
         ground_truth = self.scene is not None
         if tr.outcome == "safe_stop":
             self.end(ctx, "safe_stop")
-        elif p.cmd_state == "SAFE" and self.phase in ("reach", "grasped", "release"):
+        elif p.cmd_state == "SAFE" and self.phase in ("wait_objects", "reach", "grasped", "release"):
             # the hand faulted (bus fault, or an error latched in the hand): the controller
             # holds the open pose; the trial ends here and the session recovers the hand
             fb = p.fb
