@@ -21,6 +21,10 @@ from firmware_bridge.registers import DOF_NAMES, N_DOF, RAW_MAX, RAW_MIN
 DEFAULT_PATH = Path(__file__).with_name("rh56_default.toml")
 DOF_KEYS = ("raw_open", "raw_closed", "angle_open_deg", "angle_closed_deg", "force_n_per_unit")
 TOL_RAD = 1e-9
+# what a value can be at all (the register range, a joint angle, a force sensor's N per unit:
+# FORCE_ACT is at most 1000, so 1 N/unit is 1 kN); the checks after the merge say the rest
+LIMITS = {"raw_open": (-1e6, 1e6), "raw_closed": (-1e6, 1e6), "angle_open_deg": (-360.0, 360.0),
+          "angle_closed_deg": (-360.0, 360.0), "force_n_per_unit": (-1.0, 1.0)}
 
 
 def _read_toml(path: Path) -> dict:
@@ -31,6 +35,11 @@ def _read_toml(path: Path) -> dict:
         raise CalibrationError(f"calibration file {path} not found") from exc
     except tomllib.TOMLDecodeError as exc:
         raise CalibrationError(f"calibration file {path}: invalid TOML: {exc}") from exc
+    except UnicodeDecodeError as exc:
+        raise CalibrationError(f"calibration file {path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at "
+                               f"offset {exc.start})") from None
+    except OSError as exc:
+        raise CalibrationError(f"calibration file {path}: cannot read it: {exc.strerror or exc}") from None
 
 
 def _merge(base: dict[str, dict[str, float]], doc: dict, path: Path) -> None:
@@ -52,6 +61,9 @@ def _merge(base: dict[str, dict[str, float]], doc: dict, path: Path) -> None:
                 raise CalibrationError(f"{path}: unknown key 'dof.{name}.{key}' (keys: {', '.join(DOF_KEYS)})")
             if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
                 raise CalibrationError(f"{path}: 'dof.{name}.{key}' = {value!r} is not a finite number")
+            lo, hi = LIMITS[key]
+            if not lo <= value <= hi:
+                raise CalibrationError(f"{path}: 'dof.{name}.{key}' = {value!r} is outside {lo:g}..{hi:g}")
             base.setdefault(name, {})[key] = float(value)
 
 

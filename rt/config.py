@@ -11,6 +11,7 @@ Sections are owned by the room that reads them; add keys to your own section onl
 
 from __future__ import annotations
 
+import math
 import tomllib
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -53,6 +54,8 @@ def _vec(n: int, lo: float | None = None, hi: float | None = None) -> Callable[[
         for x in v:
             if not isinstance(x, (int, float)) or isinstance(x, bool):
                 return f"must hold numbers, got {x!r}"
+            if not math.isfinite(x):
+                return f"values must be finite numbers, got {x!r}"
             if lo is not None and x < lo:
                 return f"values must be >= {lo}, got {x}"
             if hi is not None and x > hi:
@@ -221,6 +224,12 @@ class Config:
         return {name: s.as_dict() for name, s in self._sections.items()}
 
 
+def _short(value: Any, limit: int = 80) -> str:
+    """``repr`` of a value, cut to one short line for an error message."""
+    text = repr(value).replace("\n", " ")
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
 def _type_ok(value: Any, kind: type | tuple[type, ...]) -> bool:
     if isinstance(value, bool) and kind is not bool and kind != (bool,):
         return False  # TOML booleans are not numbers here
@@ -249,12 +258,15 @@ def validate(data: dict[str, Any], source: str = "<config>") -> tuple[dict[str, 
                 continue
             if not _type_ok(value, spec.kind):
                 want = spec.kind.__name__ if isinstance(spec.kind, type) else "number"
-                problems.append(f"{source}: {dotted} = {value!r}: expected {want}")
+                problems.append(f"{source}: {dotted} = {_short(value)}: expected {want}")
+                continue
+            if isinstance(value, float) and not math.isfinite(value):
+                problems.append(f"{source}: {dotted} = {value!r}: expected a finite number")
                 continue
             if spec.check is not None:
                 problem = spec.check(value)
                 if problem:
-                    problems.append(f"{source}: {dotted} = {value!r}: {problem}")
+                    problems.append(f"{source}: {dotted} = {_short(value)}: {problem}")
                     continue
             merged[section][key] = value
     return merged, problems
@@ -271,6 +283,11 @@ def load_config(path: str | Path | None = None, overrides: dict[str, dict[str, A
             text = p.read_text(encoding="utf-8")
         except FileNotFoundError:
             raise ConfigError(f"config file not found: {p}") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(f"{p}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start}): "
+                              "not a TOML config") from None
+        except OSError as exc:
+            raise ConfigError(f"{p}: cannot read the config: {exc.strerror or exc}") from None
         try:
             data = tomllib.loads(text)
         except tomllib.TOMLDecodeError as exc:

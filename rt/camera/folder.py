@@ -14,6 +14,7 @@ Layout (docs/perception.md, "Folder recording format")::
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 
@@ -26,6 +27,7 @@ from rt.errors import CameraEndOfStream, CameraError, InputError
 FORMAT = "prosthand-rgbd-folder"
 VERSION = 1
 _FRAME_KEYS = ("index", "timestamp_s", "color", "depth")
+MAX_SIDE_PX = 8192  # a camera image side beyond this is not a D455 frame (and would not fit in memory)
 
 
 def load_intrinsics(path: Path) -> Intrinsics:
@@ -45,9 +47,15 @@ def load_intrinsics(path: Path) -> Intrinsics:
             raise InputError(f"{path}: missing key {key!r}")
         if not isinstance(data[key], (int, float)) or isinstance(data[key], bool):
             raise InputError(f"{path}: {key} = {data[key]!r}: expected a number")
+        if not math.isfinite(data[key]):
+            raise InputError(f"{path}: {key} = {data[key]!r}: expected a finite number")
+    for key in ("width", "height"):
+        if not 0 < data[key] <= MAX_SIDE_PX:
+            raise InputError(f"{path}: {key} = {data[key]!r}: expected 1..{MAX_SIDE_PX} pixels")
     intr = Intrinsics.from_dict(data)
     if intr.width <= 0 or intr.height <= 0 or intr.fx <= 0 or intr.fy <= 0 or intr.depth_scale <= 0:
-        raise InputError(f"{path}: width, height, fx, fy and depth_scale must be > 0")
+        raise InputError(f"{path}: width, height, fx, fy and depth_scale must be > 0, got {intr.width}, "
+                         f"{intr.height}, {intr.fx}, {intr.fy}, {intr.depth_scale}")
     return intr
 
 
@@ -126,7 +134,7 @@ class FolderSource(CameraSource):
             raise InputError(f"{dpath}: depth must be a 16-bit single-channel PNG, got {depth.dtype} {depth.shape}")
         if color.shape != (h, w, 3) or depth.shape != (h, w):
             raise InputError(
-                f"frame {entry['index']}: colour {color.shape[1]}x{color.shape[0]} / depth "
+                f"{cpath} / {dpath.name} (frame {entry['index']}): colour {color.shape[1]}x{color.shape[0]} / depth "
                 f"{depth.shape[1]}x{depth.shape[0]} do not match intrinsics.json {w}x{h}"
             )
         np.copyto(self._color[slot], color)

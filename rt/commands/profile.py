@@ -7,7 +7,7 @@ import json
 import sys
 from pathlib import Path
 
-from rt.commands.run import add_fault_flags, fault_plan
+from rt.commands.run import add_fault_flags, fault_plan, preflight
 from rt.config import load_config
 from rt.errors import ProsthandError
 
@@ -57,6 +57,7 @@ def run(args: argparse.Namespace) -> int:
     if args.recording is not None and not Path(args.recording).exists():
         raise ProsthandError(f"--recording {args.recording}: no such file or folder")
     cfg = load_config(args.config)
+    preflight(cfg)
     host = cpu_info()
     head = f"profile on {host['cpu_model']}, {host['cores']} cores ({host['usable_cores']} usable), Python {host['python']}"
     print(head, file=sys.stderr if args.json else sys.stdout, flush=True)

@@ -55,6 +55,17 @@ def add_fault_flags(p: argparse.ArgumentParser) -> None:
                    "(with probability Q, default 1; real clock only)")
 
 
+def preflight(cfg) -> None:  # noqa: ANN001 - rt.config.Config
+    """Read every input file the session will read (the gesture library, the angle map)
+    before the session opens its report folder: a bad file is a one-line error and an
+    earlier session's report in that folder is left as it was."""
+    from calib.angle_map import AngleMap
+    from rt.gesture.library import GestureLibrary
+
+    GestureLibrary.load(cfg.library.path or None)
+    AngleMap.load(cfg.hand.calibration or None)
+
+
 def fault_plan(args: argparse.Namespace, fast: bool):  # noqa: ANN201 - rt.rigs.faults.FaultPlan | None
     from rt.rigs.faults import plan_from_flags
 
@@ -118,6 +129,7 @@ def run(args: argparse.Namespace) -> int:
     if args.trials is not None and args.trials < 1:
         raise ProsthandError(f"--trials {args.trials}: must be >= 1")
     faults = fault_plan(args, fast=args.fast)
+    preflight(cfg)
     forced = None
     if args.sim and cfg.hand.port and not args.emulated_hand:
         first = (f"prosthand run: SIL world (--sim): simulated camera and scene, the hand on hand.port = "

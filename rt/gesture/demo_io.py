@@ -66,9 +66,15 @@ def _is_num(x: Any) -> bool:
     return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
 
 
-def _vector(value: Any, n: int, where: str) -> list[float]:
+MAX_POSITION_M = 100.0  # camera-frame coordinates beyond this are not a table-top grasp
+MAX_ANGLE_DEG = 360.0
+
+
+def _vector(value: Any, n: int, where: str, limit: float | None = None, unit: str = "") -> list[float]:
     if not isinstance(value, list) or len(value) != n or not all(_is_num(v) for v in value):
         raise InputError(f"{where}: expected a list of {n} finite numbers, got {_short(value)}")
+    if limit is not None and any(abs(v) > limit for v in value):
+        raise InputError(f"{where}: values must be within +-{limit:g} {unit}, got {_short(value)}")
     return [float(v) for v in value]
 
 
@@ -87,7 +93,7 @@ def _parse_header(obj: Any, where: str) -> dict[str, Any]:
         raise InputError(f"{where}: field 'class': expected a non-empty string, got {_short(name)}")
     if "size_m" not in obj:
         raise InputError(f"{where}: field 'size_m': missing (3 numbers, metres)")
-    size = _vector(obj["size_m"], 3, f"{where}: field 'size_m'")
+    size = _vector(obj["size_m"], 3, f"{where}: field 'size_m'", MAX_POSITION_M, "m")
     if any(s <= 0 for s in size):
         raise InputError(f"{where}: field 'size_m': sizes must be > 0 m, got {size}")
     hand = obj.get("hand", "right")
@@ -182,9 +188,9 @@ def load_demonstration(path: str | os.PathLike[str], classes: Sequence[str] | No
         if item["wrist"] is None or item["object"] is None or item["alpha_deg"] is None:
             dropped += 1
             continue
-        w = _vector(item["wrist"], 3, f"{where}: field 'wrist'")
-        o = _vector(item["object"], 3, f"{where}: field 'object'")
-        a = _vector(item["alpha_deg"], 6, f"{where}: field 'alpha_deg'")
+        w = _vector(item["wrist"], 3, f"{where}: field 'wrist'", MAX_POSITION_M, "m")
+        o = _vector(item["object"], 3, f"{where}: field 'object'", MAX_POSITION_M, "m")
+        a = _vector(item["alpha_deg"], 6, f"{where}: field 'alpha_deg'", MAX_ANGLE_DEG, "deg")
         t.append(float(ti))
         wrist.append(w)
         obj.append(o)

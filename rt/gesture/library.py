@@ -46,7 +46,7 @@ from typing import Any
 import numpy as np
 
 from rt.errors import InputError
-from rt.gesture.demo_io import HANDS, write_text_atomic
+from rt.gesture.demo_io import HANDS, _short, write_text_atomic
 from rt.gesture.registration import register
 from rt.gesture.sggm import DEGREE, DOF_NAMES, N_DOF, GestureFunction
 
@@ -219,6 +219,20 @@ def _numbers(x: Any, n: int) -> bool:
     return isinstance(x, list) and len(x) == n and all(_num(v) for v in x)
 
 
+MAX_D_M = 10.0  # a hand-object distance beyond this is not a reach
+MAX_F_DEG = 1000.0  # |F(D)| beyond this (over its own range) is not a joint angle
+
+
+def _peak_deg(coeffs: list[list[float]], dr: list[float]) -> float:
+    """max |F_j(D)| (deg) over 64 distances of [d_min, d_max] (inf / nan when it overflows)."""
+    d = np.linspace(float(dr[0]), float(dr[1]), 64)
+    with np.errstate(all="ignore"):
+        c = np.asarray(coeffs, dtype=np.float64)
+        v = np.stack([np.polynomial.polynomial.polyval(d, row) for row in c])
+        peak = float(np.max(np.abs(v)))
+    return peak if math.isfinite(peak) else math.inf
+
+
 def _entry_from_json(obj: Any, where: str) -> LibraryEntry:
     if not isinstance(obj, dict):
         raise InputError(f"{where}: expected an object")
@@ -226,16 +240,21 @@ def _entry_from_json(obj: Any, where: str) -> LibraryEntry:
     if not isinstance(name, str) or not name.strip():
         raise InputError(f"{where}.class: expected a non-empty string")
     if not _numbers(obj.get("size_m"), 3) or any(v <= 0 for v in obj["size_m"]):
-        raise InputError(f"{where}.size_m: expected 3 positive numbers (metres)")
+        raise InputError(f"{where}.size_m: expected 3 positive numbers (metres), got {_short(obj.get('size_m'))}")
     hand = obj.get("hand", "right")
     if hand not in HANDS:
         raise InputError(f"{where}.hand: expected 'right' or 'left', got {hand!r}")
     coeffs = obj.get("coefficients_deg")
     if not (isinstance(coeffs, list) and len(coeffs) == N_DOF and all(_numbers(r, DEGREE + 1) for r in coeffs)):
-        raise InputError(f"{where}.coefficients_deg: expected 6 lists of 5 numbers")
+        raise InputError(f"{where}.coefficients_deg: expected 6 lists of 5 numbers, got {_short(coeffs)}")
     dr = obj.get("d_range_m")
-    if not _numbers(dr, 2) or not (0 <= dr[0] < dr[1]):
-        raise InputError(f"{where}.d_range_m: expected [d_min, d_max] with 0 <= d_min < d_max (metres)")
+    if not _numbers(dr, 2) or not (0 <= dr[0] < dr[1] <= MAX_D_M):
+        raise InputError(f"{where}.d_range_m: expected [d_min, d_max] with 0 <= d_min < d_max <= {MAX_D_M:g} "
+                         f"(metres), got {_short(dr)}")
+    peak = _peak_deg(coeffs, dr)
+    if not peak <= MAX_F_DEG:
+        raise InputError(f"{where}.coefficients_deg: F(D) reaches {peak:.4g} deg over d_range_m {_short(dr)}; "
+                         f"not an angle (|F| <= {MAX_F_DEG:g} deg), got {_short(coeffs)}")
     for key in ("d_start_m", "d_end_m"):
         if key in obj and obj[key] is not None and not _num(obj[key]):
             raise InputError(f"{where}.{key}: expected a number (metres)")

@@ -65,9 +65,14 @@ def _is_float(v: Any) -> bool:
     return isinstance(v, float)
 
 
+MAX_POSITION_M = 100.0  # head-camera coordinates beyond this are not a reach to a table
+
+
 def _vec3(where: str, field: str, v: Any) -> tuple[float, float, float]:
     if not isinstance(v, list) or len(v) != 3 or not all(_is_num(c) for c in v):
         raise InputError(f"{where}: field {field!r} must be a list of 3 finite numbers, got {v!r}")
+    if any(abs(c) > MAX_POSITION_M for c in v):
+        raise InputError(f"{where}: field {field!r} must be within +-{MAX_POSITION_M:g} m, got {v!r}")
     return (float(v[0]), float(v[1]), float(v[2]))
 
 
@@ -122,6 +127,8 @@ def parse_trial(data: Any, where: str) -> Trial:
         if all(c is None or (_is_float(c) and math.isnan(c)) for c in xyz):
             wrist[i] = (row[0], math.nan, math.nan, math.nan)  # tracking gap
         elif all(_is_num(c) for c in xyz):
+            if any(abs(c) > MAX_POSITION_M for c in xyz):
+                raise InputError(f"{where}: field 'wrist[{i}]' must be within +-{MAX_POSITION_M:g} m, got {row!r}")
             wrist[i] = row
         else:
             raise InputError(f"{where}: field 'wrist[{i}]' must be [t, x, y, z] (finite numbers, or x, y, z all null for a tracking gap), got {row!r}")

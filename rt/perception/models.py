@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
 import tomllib
 from pathlib import Path
 from typing import Any
@@ -52,11 +53,13 @@ def load_manifest(manifest: str | os.PathLike[str] | None = None) -> dict[str, d
         data = tomllib.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise ModelError(f"model manifest not found: {path}") from None
+    except UnicodeDecodeError as exc:
+        raise ModelError(f"{path}: not UTF-8 text (byte {exc.object[exc.start]:#04x} at offset {exc.start})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ModelError(f"{path}: not valid TOML: {exc}") from None
     models = data.get("models", {})
     if not isinstance(models, dict):
-        raise ModelError(f"{path}: [models] must be a table")
+        raise ModelError(f"{path}: [models] must be a table, got {_short(models)}")
     return models
 
 
@@ -78,8 +81,17 @@ def model_entry(name: str, manifest: str | os.PathLike[str] | None = None) -> di
         raise ModelError(f"{where_of(manifest)}: no model named {name!r} (known: {known})")
     for key in ("file", "sha256"):
         if not isinstance(entry.get(key), str):
-            raise ModelError(f"{where_of(manifest)}: [models.{name}] needs a string key {key!r}")
+            raise ModelError(f"{where_of(manifest)}: [models.{name}] needs a string key {key!r}, "
+                             f"got {_short(entry.get(key))}")
+    if not re.fullmatch(r"[0-9a-fA-F]{64}", entry["sha256"]):
+        raise ModelError(f"{where_of(manifest)}: [models.{name}] sha256 = {_short(entry['sha256'])} "
+                         f"({len(entry['sha256'])} characters): expected 64 hex digits")
     return entry
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def where_of(manifest: str | os.PathLike[str] | None) -> Path:
