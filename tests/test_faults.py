@@ -598,3 +598,18 @@ def test_sim_fast_with_a_configured_port_is_refused_unless_emulated_hand(tmp_pat
     assert "hand.port = '/dev/ttyUSB9' with --sim --fast" in err and "--emulated-hand" in err and "\n" not in err
     assert main(["run", "--sim", "--fast", "--trials", "1", "--config", str(cfg), "--no-progress", "--no-plots",
                  "--emulated-hand", "--exit-after-first-command"]) == 0
+
+
+def test_profile_takes_the_fault_flags_and_reports_safety(tmp_path, capsys):
+    import json as _json
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text(GEOMETRIC)
+    code = main(["profile", "--sim", "--frames", "45", "--config", str(cfg), "--json", "--bus-faults", "drop=0.2",
+                 "--detector-faults", "error=0.5,stall-ms=5"])
+    assert code == 0
+    doc = _json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    s = doc["safety"]
+    assert s["commands_out_of_range"] == 0 and s["stale_commands"] == 0 and doc["stopped_reason"] is None
+    inj = s["faults_seen"]["injected"]
+    assert inj["bus"]["dropped"] > 0 and inj["detector"]["stalls"] == inj["detector"]["runs"] > 0

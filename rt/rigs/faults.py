@@ -358,7 +358,10 @@ class FaultyCamera(CameraSource):
         self.blackout_starts_s: list[float] = []
 
     def __getattr__(self, name: str) -> Any:
-        return getattr(self.__dict__["inner"], name)
+        inner = self.__dict__.get("inner")
+        if inner is None:
+            raise AttributeError(name)
+        return getattr(inner, name)
 
     def open(self) -> None:
         self.inner.open()
