@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 
 import numpy as np
 import pytest
@@ -33,7 +34,16 @@ def good_trial():
         (lambda d: d["objects"][1].pop("class"), r"'objects\[1\].class'"),
         (lambda d: d["objects"][1].update(id="o0"), "duplicate id"),
         (lambda d: d["wrist"].__setitem__(3, [0.1, 0.2, 0.3]), r"'wrist\[3\]'"),
-        (lambda d: d["wrist"].__setitem__(5, [0.0, 0.1, 0.4, 0.3]), r"'wrist\[5\]'.*before"),
+        (lambda d: d["wrist"].__setitem__(5, [0.0, 0.1, 0.4, 0.3]), r"'wrist\[5\]'.*not after"),
+        (lambda d: d["wrist"].__setitem__(5, [d["wrist"][4][0], 0.1, 0.4, 0.3]), r"'wrist\[5\]'.*not after.*increase"),
+        (lambda d: d["wrist"].__setitem__(6, [0.2, float("nan"), 0.4, 0.3]), r"'wrist\[6\]' holds NaN"),
+        (lambda d: d["wrist"].__setitem__(6, [0.2, float("nan"), float("nan"), float("nan")]), r"'wrist\[6\]' holds NaN"),
+        (lambda d: d["wrist"].__setitem__(6, [float("inf"), 0.1, 0.4, 0.3]), r"'wrist\[6\]' holds NaN or Infinity"),
+        (lambda d: d.update(wrist=d["wrist"][:2]), "field 'wrist' has 2 samples.*at least 3"),
+        (lambda d: d.update(wrist=[[0.0, 0.1, 0.4, 0.3], [0.1, None, None, None], [0.2, None, None, None],
+                                   [0.3, 0.1, 0.4, 0.35]]), "field 'wrist' has 2 samples"),
+        (lambda d: d["objects"][1].update({"class": "cupp"}), r"'objects\[1\].class' = 'cupp' is not a known class"),
+        (lambda d: d["objects"][0].update(xyz=[float("nan"), 0.4, 0.7]), r"'objects\[0\].xyz'"),
         (lambda d: d.update(spacing_m="wide"), "'spacing_m'"),
         (lambda d: d["wrist"].__setitem__(2, [0.1, None, 0.4, 0.3]), r"'wrist\[2\]'"),
         (lambda d: d["wrist"].__setitem__(2, [None, 0.1, 0.4, 0.3]), r"'wrist\[2\]'.*finite t"),
@@ -73,10 +83,14 @@ def test_tracking_gaps_extra_keys_and_size_alias_are_accepted():
     d["subject"] = "s3"  # unknown keys are ignored
     d["objects"][0]["size_m"] = [0.08, 0.08, 0.1]
     d["wrist"][4] = [d["wrist"][4][0], None, None, None]
-    d["wrist"][6] = [d["wrist"][6][0], float("nan"), float("nan"), float("nan")]
+    d["wrist"][6] = [d["wrist"][6][0], None, None, None]
+    d["objects"][1]["class"] = "decoy"  # GRAB-style evaluation files; GRAB object names are known too
+    d["objects"][0]["class"] = "airplane"
     tr = parse_trial(json.loads(json.dumps(d)), "mem:1")
     assert tr.objects[0].size == (0.08, 0.08, 0.1)
     assert np.isnan(tr.wrist[4, 1:]).all() and np.isnan(tr.wrist[6, 1:]).all()
+    assert tr.to_json()["wrist"][4][1:] == [None, None, None]  # gaps are written back as null, never NaN
+    assert parse_trial(tr.to_json(), "mem:2").wrist.shape == tr.wrist.shape
     r = run_trial(MtrGie(commit_frames=3, min_travel_m=0.1, forget_s=0.0), tr)
     # a gap leaves the estimator's state as it was (it neither counts nor breaks the run):
     # running at rows 2, 3, 5 and 0.1 m of travel at row 5 -> commit at row 5
@@ -177,3 +191,33 @@ def test_bench_intent_runs_and_reports_every_method_and_spacing(capsys):
     bench_intent.print_tables(res)
     out = capsys.readouterr().out
     assert "commit rule trade-off" in out and "| 0.15 |" in out
+
+
+@pytest.mark.parametrize(
+    ("row", "field"),
+    [
+        ('[0.1, NaN, 0.4, 0.3]', r"wrist\[3\]' holds NaN"),  # Python's json writes NaN literals
+        ('[0.0, 0.1, 0.4, 0.3]', r"wrist\[3\]'.*not after"),
+    ],
+)
+def test_intent_eval_cli_bad_sample_is_one_line_naming_file_line_and_field(tmp_path, capsys, row, field):
+    good = json.dumps(good_trial())
+    bad = good.replace(json.dumps(good_trial()["wrist"][3]), row, 1)
+    path = tmp_path / "t.jsonl"
+    path.write_text(good + "\n" + bad + "\n")
+    assert main(["intent", "eval", "--trials", str(path)]) != 0
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(f"t.jsonl:2: field '{field}", err), err
+
+
+def test_known_classes_cover_the_projects_objects():
+    from rt.intent.classes import GRAB_OBJECTS, PAPER_OBJECTS, known_classes
+    from rt.sim.objects import OBJECT_CLASSES
+
+    assert tuple(OBJECT_CLASSES) == PAPER_OBJECTS and len(set(GRAB_OBJECTS)) == 51
+    assert {"cup", "bottle", "person", "decoy", "airplane", "wineglass"} <= known_classes()
+    assert "cupp" not in known_classes()
+    with pytest.raises(InputError, match="is not a known class"):
+        parse_trial({**good_trial(), "objects": [{"id": "o0", "class": "mug2", "xyz": [0, 0.4, 0.7]}],
+                     "intended": "o0"}, "mem:1")
+    assert parse_trial(good_trial(), "mem:1", classes=frozenset({"cup", "fork"})).objects[1].class_name == "fork"

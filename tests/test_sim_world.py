@@ -7,8 +7,10 @@ import math
 import numpy as np
 import pytest
 
+from rt.config import load_config
 from rt.sim import SimWorld, scene
 from rt.sim.objects import OBJECT_CLASSES, object_bounds
+from rt.sim.reach import HumanReachParams, ReachParams
 
 
 def _project(world: SimWorld, p: np.ndarray) -> tuple[int, int]:
@@ -19,7 +21,7 @@ def _project(world: SimWorld, p: np.ndarray) -> tuple[int, int]:
 def test_single_layout_is_045_m_from_the_wrist_start() -> None:
     xz = scene.single_object_xz()
     assert math.hypot(xz[0] - scene.WRIST_START[0], xz[1] - scene.WRIST_START[2]) == pytest.approx(0.45)
-    w = SimWorld(seed=1, layout="single")
+    w = SimWorld(seed=1, layout="single", reach=ReachParams())
     names = set()
     for k in range(30):
         spec = w.new_trial(k)
@@ -28,6 +30,30 @@ def test_single_layout_is_045_m_from_the_wrist_start() -> None:
         assert 2.2 <= spec.reach_duration_s <= 3.0  # ReachParams.duration_range_s
         names.add(spec.intended_class)
     assert len(names) >= 6
+
+
+def test_default_reach_model_is_the_human_one_with_its_ranges() -> None:
+    w = SimWorld(seed=1, layout="single")
+    p = HumanReachParams()
+    assert isinstance(w.reach_params, HumanReachParams)
+    starts, durations = [], []
+    for k in range(40):
+        spec = w.new_trial(k)
+        starts.append(spec.start_distance_m)
+        durations.append(spec.reach_duration_s)
+        assert p.duration_range_s[0] * p.slowdown - 1e-9 <= spec.reach_duration_s <= p.duration_range_s[1] * p.slowdown + 1e-9
+    # kinesis' start scatter (3-4 cm sd), centred on the rest point
+    assert np.mean(starts) == pytest.approx(0.45, abs=0.03) and 0.015 < np.std(starts) < 0.07
+    assert np.mean(durations) == pytest.approx(p.duration_s[0] * p.slowdown, abs=0.25)
+
+
+def test_reach_model_from_config(tmp_path) -> None:
+    cfg_file = tmp_path / "c.toml"
+    cfg_file.write_text('[sim]\nreach_model = "minjerk"\n')
+    assert isinstance(SimWorld.from_config(load_config(cfg_file)).reach_params, ReachParams)
+    cfg_file.write_text('[sim]\nreach_slowdown = 2.0\n')
+    w = SimWorld.from_config(load_config(cfg_file))
+    assert isinstance(w.reach_params, HumanReachParams) and w.reach_params.slowdown == 2.0
 
 
 @pytest.mark.parametrize("spacing", scene.SPACINGS_M)

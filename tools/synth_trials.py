@@ -16,6 +16,13 @@ the object centre, at its height -0.03..+0.01 m; sideways bow -0.03..+0.05 m (po
 = to the right), lift 0.02..0.08 m; movement 0.9..1.6 s; rest 0..0.3 s before and
 0.1..0.3 s after; noise sigma 2 mm in x, y and 4 mm in z (depth).
 
+``style="diagonal"`` (the issue's "other synthetic reaches"): the hand comes in
+diagonally from the right and in front (start direction 20..50 deg), with a bow of
+-0.04..+0.04 m shaped 4 s (1 - s) (zero slope at both ends, as the SIL reach model), and
+stops *beside* the object: 0.04..0.08 m to its right, -0.02..+0.02 m along the approach
+(not short of it). The extended line of such a path runs past the object it stops
+beside, toward the neighbour beyond it.
+
 Importable (``generate_trials``) and a CLI::
 
     python -m tools.synth_trials --out trials.jsonl --per-spacing 50 --seed 0
@@ -35,6 +42,7 @@ import numpy as np
 SPACINGS = (0.30, 0.25, 0.20, 0.15)
 CLASSES = ("apple", "bottle", "bowl", "carrot", "cup", "fork", "mouse", "pitcher")
 START_DISTANCE_M = 0.45
+STYLES = ("paper", "diagonal")
 
 
 def min_jerk(tau: np.ndarray) -> np.ndarray:
@@ -51,7 +59,10 @@ def make_trial(
     noise_z_m: float = 0.004,
     curvature_scale: float = 1.0,
     start_distance_m: float = START_DISTANCE_M,
+    style: str = "paper",
 ) -> dict[str, Any]:
+    if style not in STYLES:
+        raise ValueError(f"style must be one of {STYLES}, got {style!r}")
     y_table = rng.uniform(0.40, 0.50)
     z_row = rng.uniform(0.55, 0.70)
     x_row = rng.uniform(-0.05, 0.05)
@@ -67,7 +78,8 @@ def make_trial(
         objects.append({"id": f"o{k}", "class": CLASSES[int(classes[k])], "xyz": [round(float(v), 6) for v in c]})
     target = int(rng.integers(3))
     obj = centres[target]
-    theta = math.radians(rng.uniform(-15.0, 40.0))
+    diagonal = style == "diagonal"
+    theta = math.radians(rng.uniform(20.0, 50.0) if diagonal else rng.uniform(-15.0, 40.0))
     start = np.array([
         obj[0] + start_distance_m * math.sin(theta),
         y_table - rng.uniform(0.03, 0.06),
@@ -76,9 +88,12 @@ def make_trial(
     a = np.array([obj[0] - start[0], 0.0, obj[2] - start[2]])
     a /= np.linalg.norm(a)
     right = np.array([a[2], 0.0, -a[0]])  # y_hat x a: right of the travel direction
-    pre = obj + rng.uniform(0.05, 0.09) * right - rng.uniform(0.0, 0.04) * a
+    if diagonal:  # beside the object: across the approach, not short of it
+        pre = obj + rng.uniform(0.04, 0.08) * right + rng.uniform(-0.02, 0.02) * a
+    else:
+        pre = obj + rng.uniform(0.05, 0.09) * right - rng.uniform(0.0, 0.04) * a
     pre[1] = obj[1] + rng.uniform(-0.03, 0.01)
-    bow = rng.uniform(-0.03, 0.05) * curvature_scale
+    bow = (rng.uniform(-0.04, 0.04) if diagonal else rng.uniform(-0.03, 0.05)) * curvature_scale
     lift = rng.uniform(0.02, 0.08)
     duration = rng.uniform(0.9, 1.6)
     rest0 = rng.uniform(0.0, 0.3)
@@ -88,7 +103,9 @@ def make_trial(
     t = np.arange(n) * dt
     tau = (t - rest0) / duration
     s = min_jerk(tau)
-    hump = np.sin(math.pi * np.clip(tau, 0.0, 1.0))
+    # paper: a sine bow (its slope at the ends is not zero); diagonal: 4 s (1 - s), the
+    # minimum-jerk boundary conditions of the SIL reach model
+    hump = 4.0 * s * (1.0 - s) if diagonal else np.sin(math.pi * np.clip(tau, 0.0, 1.0))
     path = start + s[:, None] * (pre - start)
     path += bow * hump[:, None] * right
     path[:, 1] -= lift * hump
@@ -108,11 +125,12 @@ def generate_trials(
     noise_z_m: float = 0.004,
     curvature_scale: float = 1.0,
     start_distance_m: float = START_DISTANCE_M,
+    style: str = "paper",
 ) -> list[dict[str, Any]]:
     """``per_spacing`` trials at each spacing, deterministic for a seed (JSON-ready dicts)."""
     rng = np.random.default_rng(seed)
     return [
-        make_trial(rng, float(s), rate_hz, noise_xy_m, noise_z_m, curvature_scale, start_distance_m)
+        make_trial(rng, float(s), rate_hz, noise_xy_m, noise_z_m, curvature_scale, start_distance_m, style)
         for s in spacings
         for _ in range(per_spacing)
     ]
@@ -130,9 +148,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--curvature-scale", type=float, default=1.0, help="scale of the sideways bow")
     p.add_argument("--start-distance-m", type=float, default=START_DISTANCE_M,
                    help="horizontal start distance from the intended object (paper: 0.45)")
+    p.add_argument("--style", choices=STYLES, default="paper",
+                   help="paper: the set-up above; diagonal: from the right and in front (20..50 deg), bowed "
+                        "-0.04..+0.04 m, stopping beside the object (0.04..0.08 m across, +-0.02 m along)")
     a = p.parse_args(argv)
     trials = generate_trials(a.per_spacing, a.spacings, a.seed, a.rate_hz, a.noise_xy_m, a.noise_z_m,
-                             a.curvature_scale, a.start_distance_m)
+                             a.curvature_scale, a.start_distance_m, a.style)
     lines = "".join(json.dumps(tr) + "\n" for tr in trials)
     if a.out == "-":
         sys.stdout.write(lines)

@@ -11,7 +11,8 @@ from rt.intent import METHODS, make_estimator
 from rt.intent.trials import evaluate, load_trials
 
 EVAL_DOC = """\
-Run METHOD over every trial of FILE (JSONL, one trial per line, format in docs/intent.md:
+Run METHOD (default: [intent] method = reach-goal) over every trial of FILE (JSONL, one
+trial per line, format in docs/intent.md:
 {"objects": [{"id", "class", "xyz": [x, y, z]}, ...], "intended": id, "spacing_m": s,
 "wrist": [[t, x, y, z], ...]}; head-camera frame, metres, seconds, right hand unless
 [intent] hand_side says otherwise). The decision is the estimator's first commit.
@@ -34,7 +35,7 @@ Without --json a short table is printed. Estimator settings come from [intent] o
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("intent", help="grasping-intent estimation tools (MTR-GIE and baselines)")
+    p = sub.add_parser("intent", help="grasping-intent estimation tools (reach-goal, MTR-GIE and baselines)")
     isub = p.add_subparsers(dest="intent_command", metavar="ACTION", required=True)
     ev = isub.add_parser(
         "eval",
@@ -43,7 +44,9 @@ def register(sub: argparse._SubParsersAction) -> None:
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     ev.add_argument("--trials", required=True, metavar="FILE.jsonl", help="reach trials, one JSON object per line")
-    ev.add_argument("--method", default=None, choices=METHODS, help="estimator (default: [intent] method)")
+    ev.add_argument("--method", default=None, choices=METHODS,
+                    help="estimator (default: [intent] method, reach-goal unless the config says otherwise; "
+                         "mtr-gie is the paper's method)")
     ev.add_argument("--config", default=None, help="TOML config whose [intent] section sets the estimator")
     ev.add_argument("--json", action="store_true", help="print the result as JSON (keys above)")
     ev.set_defaults(func=_eval)

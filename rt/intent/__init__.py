@@ -1,4 +1,5 @@
-"""Grasping-intent estimation: MTR-GIE (paper eq. 5-9) and the Head-VMC / Hand-VMC baselines.
+"""Grasping-intent estimation: reach-goal (the default), MTR-GIE (paper eq. 5-9) and the
+Head-VMC / Hand-VMC baselines.
 
 ``make_estimator(method, cfg_intent)`` builds one from the [intent] config section.
 See ``docs/intent.md``.
@@ -10,12 +11,16 @@ from rt.intent.base import IntentEstimate, IntentEstimator, SceneObject
 from rt.intent.baselines import HandVmc, HeadVmc
 from rt.intent.commit import CommitRule
 from rt.intent.mtr_gie import MtrGie
+from rt.intent.reach_goal import ReachGoal
 
-METHODS = ("mtr-gie", "head-vmc", "hand-vmc")
+METHODS = ("reach-goal", "mtr-gie", "head-vmc", "hand-vmc")
+DEFAULT_METHOD = "reach-goal"
 
 
 def make_estimator(method: str, cfg_intent) -> IntentEstimator:  # noqa: ANN001 - config Section
-    """An estimator for ``method`` (mtr-gie | head-vmc | hand-vmc) configured from [intent]."""
+    """An estimator for ``method`` (reach-goal | mtr-gie | head-vmc | hand-vmc) configured from [intent]."""
+    if method == "reach-goal":
+        return ReachGoal.from_config(cfg_intent)
     if method == "mtr-gie":
         return MtrGie.from_config(cfg_intent)
     if method == "head-vmc":
@@ -28,6 +33,7 @@ def make_estimator(method: str, cfg_intent) -> IntentEstimator:  # noqa: ANN001 
 
 
 __all__ = [
+    "DEFAULT_METHOD",
     "METHODS",
     "CommitRule",
     "HandVmc",
@@ -35,6 +41,7 @@ __all__ = [
     "IntentEstimate",
     "IntentEstimator",
     "MtrGie",
+    "ReachGoal",
     "SceneObject",
     "make_estimator",
 ]

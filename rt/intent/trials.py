@@ -7,10 +7,13 @@ One trial per line (blank lines are skipped)::
 
 Head-camera frame (x right, y down, z forward), metres and seconds, a right hand.
 ``size`` (or ``size_m``) is optional; ``spacing_m`` is optional (trials without it are
-grouped under "none" in ``by_spacing``). ``t`` must be finite and must not decrease; a
-sample whose x, y, z are null or NaN is a tracking gap (kept, skipped by the
-estimators). Other keys are ignored. Every problem raises ``InputError`` naming the
-file, line and field.
+grouped under "none" in ``by_spacing``). ``class`` must be a known class
+(``rt.intent.classes``: the detector's COCO names, the paper's objects, GRAB's objects,
+"decoy"). ``t`` must be finite and strictly increasing; a sample whose x, y, z are all
+null is a tracking gap (kept, skipped by the estimators); NaN / Infinity (not JSON, but
+Python writes them) are errors; a trial needs at least ``MIN_SAMPLES`` samples that are
+not gaps. Other keys are ignored. Every problem raises ``InputError`` naming the file,
+line and field.
 """
 
 from __future__ import annotations
@@ -26,6 +29,9 @@ import numpy as np
 
 from rt.errors import InputError
 from rt.intent.base import IntentEstimator, SceneObject
+from rt.intent.classes import known_classes
+
+MIN_SAMPLES = 3  # valid wrist samples a trial needs (the paper's n >= 3 for a line)
 
 
 @dataclass(frozen=True)
@@ -53,16 +59,13 @@ class Trial:
             "objects": objs,
             "intended": self.intended,
             "spacing_m": self.spacing_m,
-            "wrist": [[round(float(v), 6) for v in row] for row in self.wrist],
+            "wrist": [[round(float(row[0]), 6)] + ([None] * 3 if np.isnan(row[1:4]).any() else
+                                                    [round(float(v), 6) for v in row[1:4]]) for row in self.wrist],
         }
 
 
 def _is_num(v: Any) -> bool:
     return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
-
-
-def _is_float(v: Any) -> bool:
-    return isinstance(v, float)
 
 
 def _vec3(where: str, field: str, v: Any) -> tuple[float, float, float]:
@@ -71,8 +74,14 @@ def _vec3(where: str, field: str, v: Any) -> tuple[float, float, float]:
     return (float(v[0]), float(v[1]), float(v[2]))
 
 
-def parse_trial(data: Any, where: str) -> Trial:
-    """One trial from a decoded JSON object; ``where`` (e.g. "file:3") prefixes errors."""
+def _non_finite(v: Any) -> bool:
+    return isinstance(v, float) and not math.isfinite(v)
+
+
+def parse_trial(data: Any, where: str, classes: frozenset[str] | None = None) -> Trial:
+    """One trial from a decoded JSON object; ``where`` (e.g. "file:3") prefixes errors;
+    ``classes`` the allowed class names (default ``rt.intent.classes.known_classes()``)."""
+    known = known_classes() if classes is None else classes
     if not isinstance(data, dict):
         raise InputError(f"{where}: a trial must be a JSON object, got {type(data).__name__}")
     for key in ("objects", "intended", "wrist"):
@@ -97,6 +106,9 @@ def parse_trial(data: Any, where: str) -> Trial:
         seen.add(o["id"])
         if not isinstance(o["class"], str):
             raise InputError(f"{where}: field '{f}.class' must be a string, got {o['class']!r}")
+        if o["class"] not in known:
+            raise InputError(f"{where}: field '{f}.class' = {o['class']!r} is not a known class "
+                             "(the detector's COCO names, the paper's objects, GRAB's objects or 'decoy'; rt/intent/classes.py)")
         xyz = _vec3(where, f"{f}.xyz", o["xyz"])
         size = None
         size_key = "size" if o.get("size") is not None else "size_m"
@@ -115,22 +127,31 @@ def parse_trial(data: Any, where: str) -> Trial:
     if not isinstance(wrist_raw, list) or not wrist_raw:
         raise InputError(f"{where}: field 'wrist' must be a non-empty list of [t, x, y, z]")
     wrist = np.empty((len(wrist_raw), 4))
+    n_valid = 0
     for i, row in enumerate(wrist_raw):
+        if isinstance(row, list) and any(_non_finite(c) for c in row):
+            raise InputError(f"{where}: field 'wrist[{i}]' holds NaN or Infinity, got {row!r} "
+                             "(not a number; a tracking gap is [t, null, null, null])")
         if not isinstance(row, list) or len(row) != 4 or not _is_num(row[0]):
             raise InputError(f"{where}: field 'wrist[{i}]' must be [t, x, y, z] with a finite t, got {row!r}")
         xyz = row[1:]
-        if all(c is None or (_is_float(c) and math.isnan(c)) for c in xyz):
+        if all(c is None for c in xyz):
             wrist[i] = (row[0], math.nan, math.nan, math.nan)  # tracking gap
         elif all(_is_num(c) for c in xyz):
             wrist[i] = row
+            n_valid += 1
         else:
             raise InputError(f"{where}: field 'wrist[{i}]' must be [t, x, y, z] (finite numbers, or x, y, z all null for a tracking gap), got {row!r}")
-        if i and wrist[i, 0] < wrist[i - 1, 0]:
-            raise InputError(f"{where}: field 'wrist[{i}]': t = {row[0]} is before the previous sample's {wrist[i - 1, 0]}")
+        if i and wrist[i, 0] <= wrist[i - 1, 0]:
+            raise InputError(f"{where}: field 'wrist[{i}]': t = {row[0]} is not after the previous sample's "
+                             f"{wrist[i - 1, 0]} (time must increase)")
+    if n_valid < MIN_SAMPLES:
+        raise InputError(f"{where}: field 'wrist' has {n_valid} samples with a position, needs at least {MIN_SAMPLES}")
     return Trial(tuple(objects), intended, None if spacing is None else float(spacing), wrist, where)
 
 
-def load_trials(path: str | Path) -> list[Trial]:
+def load_trials(path: str | Path, classes: frozenset[str] | None = None) -> list[Trial]:
+    """Every trial of a JSONL file (see the module docstring); ``classes`` as ``parse_trial``."""
     p = Path(path)
     try:
         text = p.read_text(encoding="utf-8")
@@ -147,7 +168,7 @@ def load_trials(path: str | Path) -> list[Trial]:
             data = json.loads(line)
         except json.JSONDecodeError as exc:
             raise InputError(f"{where}: not valid JSON: {exc.msg} (column {exc.colno})") from None
-        trials.append(parse_trial(data, where))
+        trials.append(parse_trial(data, where, classes))
     if not trials:
         raise InputError(f"{p}: no trials (expected one JSON object per line)")
     return trials

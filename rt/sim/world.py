@@ -29,7 +29,15 @@ from rt.sim.d455 import (
     table_starts,
 )
 from rt.sim.objects import CLASSES, approach_frame, grip_point_local, object_size
-from rt.sim.reach import ReachParams, ReachPlan, min_jerk, plan_reach
+from rt.sim.reach import (
+    HumanReachParams,
+    HumanReachPlan,
+    ReachParams,
+    ReachPlan,
+    min_jerk,
+    plan_reach,
+    reach_params,
+)
 from rt.sim.render import SceneRenderer
 
 try:  # the intent room's type (same fields)
@@ -101,7 +109,7 @@ class WristPose:
 class _Trial:
     spec: TrialSpec
     placed: list[scene.PlacedObject]
-    plan: ReachPlan
+    plan: ReachPlan | HumanReachPlan
     intended: scene.PlacedObject
     h_final: np.ndarray
     n_final: np.ndarray
@@ -110,11 +118,13 @@ class _Trial:
 
 class SimWorld:
     """See the module docstring. ``layout`` "multi" (three objects) or "single";
-    ``spacing_m`` None = drawn per trial from 0.30/0.25/0.20/0.15 m."""
+    ``spacing_m`` None = drawn per trial from 0.30/0.25/0.20/0.15 m; ``reach`` the user's
+    reach model (None = the "human" model from real reaches, ``HumanReachParams()``;
+    ``ReachParams()`` = the straight minimum-jerk one; ``rt.sim.reach``)."""
 
     def __init__(self, seed: int = 0, layout: str = "multi", spacing_m: float | None = None,
                  camera_width: int = 640, head_turn_gain: float = 0.35, sensor: SensorModel | None = None,
-                 reach: ReachParams | None = None, hold_s: float = 1.5, min_hold_force_n: float = 1.0) -> None:
+                 reach: ReachParams | HumanReachParams | None = None, hold_s: float = 1.5, min_hold_force_n: float = 1.0) -> None:
         if layout not in ("multi", "single"):
             raise ValueError(f"layout must be 'multi' or 'single', got {layout!r}")
         if spacing_m is not None and not 0.10 <= spacing_m <= 0.60:
@@ -125,7 +135,7 @@ class SimWorld:
         self.head_turn_gain = float(head_turn_gain)
         self.intrinsics = d455_intrinsics(camera_width, 480)
         self.sensor = sensor or SensorModel.for_width(camera_width)
-        self.reach_params = reach or ReachParams()
+        self.reach_params = reach or HumanReachParams()
         self.hold_s = float(hold_s)
         self.min_hold_force_n = float(min_hold_force_n)
         self.noise = NoiseTables(self.seed)
@@ -148,14 +158,16 @@ class SimWorld:
 
     @classmethod
     def from_config(cls, cfg, seed: int | None = None) -> SimWorld:  # noqa: ANN001 - rt.config.Config
-        """A world from the [sim] and [camera] sections (``seed`` overrides sim.seed)."""
+        """A world from the [sim] and [camera] sections (``seed`` overrides sim.seed;
+        ``sim.reach_model`` / ``sim.reach_slowdown`` pick the reach model)."""
         sim = cfg.sim
         width = int(cfg.camera.width)
         sensor = dataclasses.replace(SensorModel.for_width(width), depth_k_per_m=float(sim.depth_noise_k),
                                      frame_drop_p=float(sim.frame_drop_p))
         return cls(seed=int(sim.seed if seed is None else seed), layout=sim.layout,
                    spacing_m=float(sim.spacing_m) or None, camera_width=width, head_turn_gain=float(sim.head_turn_gain),
-                   sensor=sensor, hold_s=float(sim.hold_s), min_hold_force_n=float(sim.min_hold_force_n))
+                   sensor=sensor, reach=reach_params(sim.reach_model, sim.reach_slowdown), hold_s=float(sim.hold_s),
+                   min_hold_force_n=float(sim.min_hold_force_n))
 
     # ------------------------------------------------------------------ trials
 
