@@ -180,17 +180,23 @@ def test_intent_eval_static_mc_method_from_config_is_an_error(tmp_path, capsys):
     assert main(["intent", "eval", "--trials", str(trials), "--config", str(cfg), "--method", "head-vmc"]) == 0
 
 
-def test_bench_intent_runs_and_reports_every_method_and_spacing(capsys):
+def test_bench_intent_runs_and_reports_every_method_and_spacing(capsys, tmp_path):
     from tools import bench_intent
 
-    res = bench_intent.run(per_spacing=2, seed=5)
-    assert set(res["methods"]) == {"mtr-gie", "head-vmc", "hand-vmc"}
-    for r in res["methods"].values():
-        assert set(r["by_spacing"]) == {"0.3", "0.25", "0.2", "0.15"}
+    res = bench_intent.run(per_spacing=2, seed=5, grab_path=tmp_path / "absent.jsonl")  # synthetic sets only
+    assert set(res["sets"]) == {"synthetic", "synthetic_diagonal"}
+    for s in res["sets"].values():
+        assert set(s["methods"]) == {"reach-goal", "mtr-gie", "head-vmc", "hand-vmc"}
+        for r in s["methods"].values():
+            assert set(r["by_spacing"]) == {"0.3", "0.25", "0.2", "0.15"}
+        for m, w in s["wrong"].items():
+            wrong = round((1 - s["methods"][m]["accuracy"]) * s["trials"])
+            assert w["beyond"] + w["other"] + w["undecided"] == wrong
     assert len(res["tradeoff"]) == len(bench_intent.TRADEOFF) and len(res["short_reach"]) == 2
+    assert set(res["us_per_update"]) == {"reach-goal", "mtr-gie", "head-vmc", "hand-vmc"}
     bench_intent.print_tables(res)
     out = capsys.readouterr().out
-    assert "commit rule trade-off" in out and "| 0.15 |" in out
+    assert "commit rule trade-off" in out and "| 0.15 |" in out and "SYNTHETIC" in out and "not found" in out
 
 
 @pytest.mark.parametrize(

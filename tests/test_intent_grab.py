@@ -51,7 +51,7 @@ def test_leave_objects_out_folds_hold_every_object_once(grab_trials):
 
 
 def test_tuner_scores_every_fold_with_parameters_chosen_without_it(grab_trials):
-    res = tune_intent.run_trials(grab_trials, 3, "tiny", progress=False)
+    res = tune_intent.run_trials(grab_trials, 3, "tiny", progress=False, check_per_spacing=0)
     assert res["trials"] == sum(f["held_out_clean"]["trials"] for f in res["per_fold"])
     names = [set(f["objects"]) for f in res["per_fold"]]
     assert not (names[0] & names[1]) and not (names[1] & names[2])
@@ -66,7 +66,7 @@ def test_tuner_scores_every_fold_with_parameters_chosen_without_it(grab_trials):
         w = t.wrist.copy()
         w[:, 1:4] = w[::-1, 1:4]
         backwards.append(dataclasses.replace(t, wrist=w) if f == 0 else t)
-    res2 = tune_intent.run_trials(backwards, 3, "tiny", progress=False)
+    res2 = tune_intent.run_trials(backwards, 3, "tiny", progress=False, check_per_spacing=0)
     assert res2["per_fold"][0]["chosen"] == res["per_fold"][0]["chosen"]
     assert res2["per_fold"][0]["held_out_clean"]["accuracy"] < res["per_fold"][0]["held_out_clean"]["accuracy"]
 
@@ -82,3 +82,19 @@ def test_stored_reach_statistics_are_the_ones_the_data_give():
     assert g["stop_offset_m"]["along"]["mean"] < 0.0  # people stop short of the object ...
     assert g["stop_offset_m"]["right"]["mean"] > 0.0  # ... and to the right of it (a right hand)
     assert math.isfinite(g["lift_frac"]["mean"]) and g["sequences"] > 0
+
+
+def test_search_refuses_settings_that_break_the_synthetic_constraint():
+    """Synthetic only (no real data): a floor above reach (accuracy > 1) makes every setting
+    infeasible (score -inf, the search keeps START); MTR-GIE's own floor is met by START."""
+    check = tune_intent.check_trials(per_spacing=2)
+    trials = [t for tr in check.values() for t in tr][:8]
+    sp = np.array(["0.3"] * len(trials))
+    out = tune_intent.Outcomes({"clean": trials}, tune_intent.SPACES["tiny"], False, check)
+    start = dict(tune_intent.START)
+    assert set(out.floor) == {"paper", "diagonal"} and all(set(f) == set(tune_intent.SPACINGS) for f in out.floor.values())
+    sel = np.ones(len(trials), dtype=bool)
+    assert np.isfinite(out.train_score(start, sel, sp)) == out.feasible(start)
+    out.floor = {st: dict.fromkeys(f, 1.5) for st, f in out.floor.items()}
+    assert not out.feasible(start) and out.train_score(start, sel, sp) == -np.inf
+    assert tune_intent.search(out, tune_intent.SPACES["tiny"], sel, sp) == start

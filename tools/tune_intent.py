@@ -16,6 +16,11 @@ estimator runs on tracked wrists; the training score is the mean of both. Traini
 score per version: mean accuracy + 0.5 x accuracy at 0.15 m - 2 x max(0, mean DoC -
 DOC_CAP) (no decision = wrong; DOC_CAP 0.5, between the issue's limit 0.6 and its aim 0.4).
 
+Constraint (the issue's "synthetic trials no worse than today"): a setting is only accepted
+if it is no worse than MTR-GIE (the [intent] defaults) at every spacing on a synthetic check
+set (``tools/synth_trials.py`` seed ``CHECK_SEED``, ``CHECK_PER_SPACING`` per spacing, both
+styles; the benchmark uses seed 0). It uses no real data, so the folds stay held out.
+
 An evidence setting (the keys that change the posterior) is run once per trial and
 version, recording per frame the running object, its posterior, run length, travel and
 covered fraction; the commit rule (``PosteriorCommit``) is replayed on those records for
@@ -40,8 +45,18 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # also runnable as tools/tune_intent.py
 
+from rt.config import load_config  # noqa: E402
+from rt.intent.mtr_gie import MtrGie  # noqa: E402
 from rt.intent.reach_goal import PosteriorCommit, ReachGoal  # noqa: E402
-from rt.intent.trials import Trial, degree_of_completion, load_trials, spacing_key  # noqa: E402
+from rt.intent.trials import (  # noqa: E402
+    Trial,
+    degree_of_completion,
+    evaluate,
+    load_trials,
+    parse_trial,
+    spacing_key,
+)
+from tools.synth_trials import STYLES, generate_trials  # noqa: E402
 
 DEFAULT_TRIALS = Path(__file__).resolve().parents[2] / "shared" / "data" / "grab_dev" / "reach_trials.jsonl"
 DOC_CAP = 0.5
@@ -49,15 +64,20 @@ SPACINGS = ("0.3", "0.25", "0.2", "0.15")
 NOISE_M = (0.002, 0.002, 0.004)
 NOISE_SEED = 20261217
 ROUNDS = 3
+CHECK_SEED = 7
+CHECK_PER_SPACING = 50
 COMMIT_KEYS = ("goal_commit_posterior", "goal_commit_frames")
 
 # The search starts from a-priori values (the GRAB stop offset rounded, a 10 deg heading
 # tolerance, the paper's planes and the stop cue off) and may move every key along its list.
-# Not searched: goal_sigma_early_deg 45 and goal_peak_ratio 0.9 (kinesis: full reaches from
-# rest, heading error before the speed peak; the grab_dev paths start past it), goal_min_speed_m_s,
-# goal_min_travel_m, goal_fallback_frac (see docs/intent.md).
+# Not searched, because grab_dev's paths start at their peak speed and cannot show them: how a
+# reach from rest is read (goal_sigma_early_deg 45, goal_settle_frac 0.5: kinesis' heading error
+# before half of the way) and how tracking noise is kept from faking the speed peak
+# (goal_step_m 0.04, goal_peak_frames 2: the earliest setting that is no worse than MTR-GIE at
+# any spacing on synthetic trials of seed 7, both styles; the benchmark uses seed 0); nor
+# goal_peak_ratio 0.9, goal_min_speed_m_s, goal_min_travel_m, goal_fallback_frac (docs/intent.md).
 START: dict[str, Any] = {
-    "goal_lateral_m": 0.05, "goal_short_m": 0.10, "goal_step_m": 0.05, "goal_sigma_deg": 10.0, "goal_sigma_m": 0.02,
+    "goal_lateral_m": 0.05, "goal_short_m": 0.10, "goal_sigma_deg": 10.0, "goal_sigma_m": 0.02,
     "goal_memory_m": 0.02, "goal_curvature_gain": 1.0, "goal_stop_tau_s": 0.0, "goal_other_side_p": 0.0,
     "goal_plane_weight": 0.0, "goal_commit_posterior": 0.9, "goal_commit_frames": 3,
 }
@@ -65,7 +85,6 @@ SPACES: dict[str, dict[str, Sequence[Any]]] = {
     "full": {
         "goal_lateral_m": (0.03, 0.04, 0.05, 0.06, 0.07),
         "goal_short_m": (0.02, 0.04, 0.06, 0.08, 0.10, 0.12),
-        "goal_step_m": (0.03, 0.04, 0.05, 0.07),
         "goal_sigma_deg": (5.0, 7.0, 10.0, 14.0),
         "goal_sigma_m": (0.01, 0.02, 0.03, 0.05),
         "goal_memory_m": (0.0, 0.01, 0.02, 0.04, 0.08),
@@ -95,12 +114,13 @@ def object_folds(trials: Sequence[Trial], k: int) -> np.ndarray:
 
 
 def record(est: ReachGoal, trial: Trial) -> dict[str, np.ndarray]:
-    """Per-frame running index (-1 = none), its posterior, run length, travel, covered fraction, DoC."""
+    """Per-frame running index (-1 = none), its posterior, run length, travel, covered fraction,
+    whether the heading has settled, and DoC."""
     est.reset(trial.objects)
     ids = [o.id for o in trial.objects]
     w = trial.wrist
     n = w.shape[0]
-    out = {k: np.zeros(n) for k in ("best", "post", "run", "travel", "covered")}
+    out = {k: np.zeros(n) for k in ("best", "post", "run", "travel", "covered", "settled")}
     for i in range(n):
         e = est.update(float(w[i, 0]), w[i, 1:4])
         out["best"][i] = -1 if e.running is None else ids.index(e.running)
@@ -108,6 +128,7 @@ def record(est: ReachGoal, trial: Trial) -> dict[str, np.ndarray]:
         out["run"][i] = est._run if e.running is not None else 0
         out["travel"][i] = e.travel_m
         out["covered"][i] = est.covered_frac
+        out["settled"][i] = est.settled
     target = np.asarray(trial.intended_object().xyz)
     out["doc"] = degree_of_completion(np.linalg.norm(w[:, 1:4] - target, axis=1))
     out["intended"] = np.array([ids.index(trial.intended)])
@@ -119,7 +140,7 @@ def replay(tr: dict[str, np.ndarray], rule: PosteriorCommit) -> tuple[bool, floa
     for i in range(tr["best"].shape[0]):
         if tr["best"][i] < 0:
             continue
-        if rule.observe(tr["post"][i], int(tr["run"][i]), tr["travel"][i], tr["covered"][i]):
+        if rule.observe(tr["post"][i], int(tr["run"][i]), tr["travel"][i], tr["covered"][i], bool(tr["settled"][i])):
             d = tr["doc"][i]
             return bool(tr["best"][i] == tr["intended"][0]), None if np.isnan(d) else float(d)
     return False, None
@@ -154,14 +175,37 @@ def score(correct: np.ndarray, doc: np.ndarray, spacing: np.ndarray) -> float:
     return acc + 0.5 * acc15 - 2.0 * max(0.0, d - DOC_CAP)
 
 
-class Outcomes:
-    """Cached (correct, DoC) per trial of every (evidence, commit) setting, clean and noisy."""
+def check_trials(per_spacing: int = CHECK_PER_SPACING, seed: int = CHECK_SEED) -> dict[str, list[Trial]]:
+    """The synthetic check set of the constraint, one list per style."""
+    return {st: [parse_trial(t, f"check-{st}:{i}") for i, t in enumerate(generate_trials(per_spacing, seed=seed, style=st))]
+            for st in STYLES}
 
-    def __init__(self, versions: dict[str, list[Trial]], space: dict[str, Sequence[Any]], progress: bool) -> None:
+
+class Outcomes:
+    """Cached (correct, DoC) per trial of every (evidence, commit) setting, clean and noisy, and
+    whether it meets the synthetic constraint."""
+
+    def __init__(self, versions: dict[str, list[Trial]], space: dict[str, Sequence[Any]], progress: bool,
+                 check: dict[str, list[Trial]] | None = None) -> None:
         self.versions = versions
         self.commit_values = {k: tuple(space.get(k, (START[k],))) for k in COMMIT_KEYS}
         self.cache: dict[tuple, dict[str, dict[tuple, tuple[np.ndarray, np.ndarray]]]] = {}
         self.progress = progress
+        self.check = check or {}
+        cfg = load_config().intent
+        self.floor = {st: {k: v["accuracy"] for k, v in evaluate(MtrGie.from_config(cfg), tr, "mtr-gie")["by_spacing"].items()}
+                      for st, tr in self.check.items()}
+        self.check_spacing = {st: np.array([spacing_key(t.spacing_m) for t in tr]) for st, tr in self.check.items()}
+
+    def feasible(self, p: dict[str, Any]) -> bool:
+        """No worse than MTR-GIE at any spacing of the synthetic check set."""
+        for st in self.check:
+            correct, _ = self.get(p, f"check:{st}")
+            sp = self.check_spacing[st]
+            for key, floor in self.floor[st].items():
+                if float(correct[sp == key].mean()) < floor - 1e-12:
+                    return False
+        return True
 
     @staticmethod
     def evidence_key(p: dict[str, Any]) -> tuple:
@@ -172,7 +216,7 @@ class Outcomes:
         if ek not in self.cache:
             self.cache[ek] = {}
             est = ReachGoal(**dict(ek))
-            for name, trials in self.versions.items():
+            for name, trials in [*self.versions.items(), *((f"check:{st}", tr) for st, tr in self.check.items())]:
                 recs = [record(est, t) for t in trials]
                 res = {}
                 for cp, cf in itertools.product(self.commit_values["goal_commit_posterior"],
@@ -187,6 +231,9 @@ class Outcomes:
         return self.cache[ek][version][(p["goal_commit_posterior"], p["goal_commit_frames"])]
 
     def train_score(self, p: dict[str, Any], sel: np.ndarray, spacing: np.ndarray) -> float:
+        """The training score; -inf for a setting that breaks the synthetic constraint."""
+        if not self.feasible(p):
+            return -np.inf
         return float(np.mean([score(c[sel], d[sel], spacing[sel]) for c, d in
                               (self.get(p, v) for v in self.versions)]))
 
@@ -216,11 +263,12 @@ def run(trials_path: Path, n_folds: int, space_name: str, progress: bool = True)
 
 
 def run_trials(trials: list[Trial], n_folds: int, space_name: str, progress: bool = True,
-               source: str = "") -> dict[str, Any]:
+               source: str = "", check_per_spacing: int = CHECK_PER_SPACING) -> dict[str, Any]:
     folds = object_folds(trials, n_folds)
     spacing = np.array([spacing_key(t.spacing_m) for t in trials])
     space = SPACES[space_name]
-    out = Outcomes({"clean": trials, "noisy": with_tracking_noise(trials)}, space, progress)
+    check = check_trials(check_per_spacing) if check_per_spacing > 0 else None
+    out = Outcomes({"clean": trials, "noisy": with_tracking_noise(trials)}, space, progress, check)
     n = len(trials)
     held = {v: (np.zeros(n, dtype=bool), np.full(n, np.nan)) for v in out.versions}
     per_fold = []
@@ -242,6 +290,10 @@ def run_trials(trials: list[Trial], n_folds: int, space_name: str, progress: boo
         "per_fold": per_fold,
         "chosen_on_all": p_all,
         "all_data_fit": {v: summarise(*out.get(p_all, v), spacing) for v in out.versions},
+        "constraint": {"seed": CHECK_SEED, "per_spacing": check_per_spacing, "mtr_gie_floor": out.floor,
+                       "chosen_on_all": {st: summarise(*out.get(p_all, f"check:{st}"), out.check_spacing[st])
+                                         for st in out.check},
+                       "chosen_on_all_feasible": out.feasible(p_all)},
     }
 
 
@@ -268,6 +320,11 @@ def print_tables(res: dict[str, Any]) -> None:
     for f in res["per_fold"]:
         print(f"- fold {f['fold']}: {json.dumps(f['chosen'])}")
     print(f"\nchosen on all folds (the [intent] defaults): {json.dumps(res['chosen_on_all'])}")
+    c = res.get("constraint")
+    if c and c["per_spacing"]:
+        got = {st: {k: round(v["accuracy"], 3) for k, v in r.items() if k in SPACINGS} for st, r in c["chosen_on_all"].items()}
+        print(f"synthetic constraint (seed {c['seed']}, {c['per_spacing']} per spacing): MTR-GIE {json.dumps(c['mtr_gie_floor'])}, "
+              f"chosen {json.dumps(got)}, met: {c['chosen_on_all_feasible']}")
     fit = res["all_data_fit"]
     print(f"(its fit on all of grab_dev, NOT a held-out figure: acc {_fmt(fit['clean']['accuracy'])} as recorded, "
           f"{_fmt(fit['noisy']['accuracy'])} with noise)")

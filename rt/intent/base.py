@@ -1,6 +1,6 @@
 """Shared types of the intent estimators: scene objects, the estimate, the protocol.
 
-Every estimator (MTR-GIE, Head-VMC, Hand-VMC) has the same interface::
+Every estimator (reach-goal, MTR-GIE, Head-VMC, Hand-VMC) has the same interface::
 
     est.reset(objects)                  # new reach: the objects on the table
     e = est.update(t, wrist_xyz)        # each frame: time (s), wrist (m, camera frame)

@@ -84,6 +84,8 @@ from rt.intent.mtr_gie import MtrGie
 
 TWO_PI = 2.0 * math.pi
 MAX_TURN_RAD = math.radians(60.0)
+MID_REACH_SPEED_M_S = 0.5  # first heading within goal_step_m / this of the first sample: picked up mid-reach
+MAX_OBJECT_RESIDUAL_M = 0.03  # update_objects: objects that moved more than this (rms) are not a head turn
 
 
 def _wrap(a: float) -> float:
@@ -100,20 +102,22 @@ class ReachGoal:
         self,
         hand_side: str = "right",
         goal_lateral_m: float = 0.05,
-        goal_short_m: float = 0.10,
-        goal_step_m: float = 0.05,
+        goal_short_m: float = 0.06,
+        goal_step_m: float = 0.04,
         goal_sigma_deg: float = 10.0,
         goal_sigma_m: float = 0.02,
         goal_sigma_early_deg: float = 45.0,
         goal_peak_ratio: float = 0.9,
+        goal_peak_frames: int = 2,
+        goal_settle_frac: float = 0.5,
         goal_curvature_gain: float = 1.0,
-        goal_memory_m: float = 0.02,
+        goal_memory_m: float = 0.04,
         goal_stop_tau_s: float = 0.0,
         goal_stop_sigma_m: float = 0.05,
         goal_plane_weight: float = 0.0,
         goal_other_side_p: float = 0.0,
         goal_min_speed_m_s: float = 0.05,
-        goal_commit_posterior: float = 0.9,
+        goal_commit_posterior: float = 0.85,
         goal_commit_frames: int = 3,
         goal_min_travel_m: float = 0.05,
         goal_fallback_frac: float = 0.8,
@@ -125,7 +129,7 @@ class ReachGoal:
         checks = (
             ("goal_step_m", goal_step_m, 1e-4, 1.0), ("goal_sigma_deg", goal_sigma_deg, 0.1, 90.0),
             ("goal_sigma_m", goal_sigma_m, 1e-4, 1.0), ("goal_sigma_early_deg", goal_sigma_early_deg, 0.1, 180.0),
-            ("goal_peak_ratio", goal_peak_ratio, 0.0, 1.0), ("goal_curvature_gain", goal_curvature_gain, 0.0, 2.0),
+            ("goal_peak_ratio", goal_peak_ratio, 0.0, 1.0), ("goal_settle_frac", goal_settle_frac, 0.0, 1.0), ("goal_curvature_gain", goal_curvature_gain, 0.0, 2.0),
             ("goal_memory_m", goal_memory_m, 0.0, 10.0), ("goal_stop_tau_s", goal_stop_tau_s, 0.0, 10.0),
             ("goal_stop_sigma_m", goal_stop_sigma_m, 1e-3, 10.0), ("goal_plane_weight", goal_plane_weight, 0.0, 100.0),
             ("goal_other_side_p", goal_other_side_p, 0.0, 0.5),
@@ -137,6 +141,8 @@ class ReachGoal:
         for key, v, lo, hi in checks:
             if not (lo <= float(v) <= hi):
                 raise ValueError(f"{key} must be in [{lo}, {hi}], got {v}")
+        if goal_peak_frames < 1:
+            raise ValueError(f"goal_peak_frames must be >= 1, got {goal_peak_frames}")
         if goal_commit_frames < 1:
             raise ValueError(f"goal_commit_frames must be >= 1, got {goal_commit_frames}")
         self.side_sign = 1.0 if hand_side == "right" else -1.0
@@ -147,6 +153,8 @@ class ReachGoal:
         self.sigma_m = float(goal_sigma_m)
         self.sigma_early = math.radians(goal_sigma_early_deg)
         self.peak_ratio = float(goal_peak_ratio)
+        self.peak_frames = int(goal_peak_frames)
+        self.settle = float(goal_settle_frac)
         self.curv_gain = float(goal_curvature_gain)
         self.memory = float(goal_memory_m)
         self.stop_tau = float(goal_stop_tau_s)
@@ -158,6 +166,7 @@ class ReachGoal:
         self.commit = PosteriorCommit(goal_commit_posterior, goal_commit_frames, goal_min_travel_m, goal_fallback_frac)
         self.best_posterior = 0.0  # posterior of the running object after the latest update
         self.covered_frac = 0.0  # fraction of the way from the first sample to the running goal covered
+        self.settled = False  # past the peak speed or goal_settle_frac of the way: a confidence commit may happen
         self.single_travel = float(single_object_travel_m)
         self.plane = plane if plane is not None else (MtrGie(hand_side) if goal_plane_weight > 0 else None)
         self.objects_confirmed = True  # as MtrGie: the session withholds the lone-object rule until confirmed
@@ -170,7 +179,11 @@ class ReachGoal:
         self._goal = np.zeros((0, 2))
         self._goal2 = np.zeros((0, 2))  # the other side's pre-grasp point (goal_other_side_p)
         self._d0 = np.zeros(0)  # horizontal distance first sample -> goal
+        self._d0_mean = 0.0
         self._ev = np.zeros(0)
+        self._rot = np.eye(3)  # camera rotation since reset (current = rot @ reset frame), update_objects
+        self._rotated = False
+        self.max_object_residual_m = MAX_OBJECT_RESIDUAL_M
         self._loglik = np.zeros(0)
         self._post = np.zeros(0)
         self.reset([])
@@ -187,6 +200,8 @@ class ReachGoal:
             goal_sigma_m=cfg_intent.goal_sigma_m,
             goal_sigma_early_deg=cfg_intent.goal_sigma_early_deg,
             goal_peak_ratio=cfg_intent.goal_peak_ratio,
+            goal_peak_frames=cfg_intent.goal_peak_frames,
+            goal_settle_frac=cfg_intent.goal_settle_frac,
             goal_curvature_gain=cfg_intent.goal_curvature_gain,
             goal_memory_m=cfg_intent.goal_memory_m,
             goal_stop_tau_s=cfg_intent.goal_stop_tau_s,
@@ -215,6 +230,8 @@ class ReachGoal:
             self._post = np.zeros(m)
         self._loglik[:] = 0.0
         self._post[:] = 0.0
+        self._rot[:] = np.eye(3)
+        self._rotated = False
         self._have = False
         self._count = 0
         self._head = 0
@@ -225,12 +242,39 @@ class ReachGoal:
         self._run_id = -1
         self._run = 0
         self._peak_speed = 0.0
+        self._headed = False
+        self._mid_reach = False
+        self._below_peak = 0
         self._past_peak = False
         self.best_posterior = 0.0
         self.covered_frac = 0.0
+        self.settled = False
         self.estimate.clear()
         if self.plane is not None:
             self.plane.reset(objects)
+
+    def update_objects(self, objects: Sequence[SceneObject]) -> bool:
+        """The table seen again (a new detector result): estimate the camera's rotation since
+        ``reset`` from the centres of the objects known at reset (matched by id; rotation about
+        the camera centre, least squares / Kabsch; at least 2 objects), so later wrist samples are
+        rotated back into the reset-time frame and a head turn does not move the path against
+        the goals. Returns whether a rotation was taken; objects not known at reset are ignored
+        (a new table is a ``reset``), and a fit with more than ``max_object_residual_m`` rms
+        residual (objects moved, a wrong match) leaves the previous rotation."""
+        idx = {i: k for k, i in enumerate(self._ids)}
+        pairs = [(self._obj[idx[o.id]], np.asarray(o.xyz, dtype=float)) for o in objects if o.id in idx]
+        if len(pairs) < 2:
+            return False
+        old = np.array([p for p, _ in pairs])
+        new = np.array([q for _, q in pairs])
+        u, _, vt = np.linalg.svd(new.T @ old)
+        d = np.sign(np.linalg.det(u @ vt))
+        rot = u @ np.diag([1.0, 1.0, d]) @ vt  # new ~ rot @ old
+        if float(np.sqrt(np.mean(np.sum((old @ rot.T - new) ** 2, axis=1)))) > self.max_object_residual_m:
+            return False
+        self._rot[:] = rot
+        self._rotated = not np.allclose(rot, np.eye(3), atol=1e-12)
+        return True
 
     def goal_points(self) -> np.ndarray:
         """(m, 2) goal points g_k as (x, z) (m), set at the first wrist sample after ``reset``."""
@@ -246,6 +290,10 @@ class ReachGoal:
         x, y, z = float(wrist_xyz[0]), float(wrist_xyz[1]), float(wrist_xyz[2])
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
             return e
+        if self._rotated:  # into the reset-time camera frame: rot^T @ p
+            r = self._rot
+            x, y, z = (r[0, 0] * x + r[1, 0] * y + r[2, 0] * z, r[0, 1] * x + r[1, 1] * y + r[2, 1] * z,
+                       r[0, 2] * x + r[1, 2] * y + r[2, 2] * z)
         t = float(t)
         m = self._obj.shape[0]
         if self._count == 0:
@@ -263,7 +311,7 @@ class ReachGoal:
         self._n_ring = min(self._n_ring + 1, self.CAPACITY)
         plane_best = -1
         if self.plane is not None:
-            pe = self.plane.update(t, wrist_xyz)
+            pe = self.plane.update(t, (x, y, z))
             if pe.running is not None:
                 plane_best = self._ids.index(pe.running)
         if m == 0:
@@ -275,10 +323,19 @@ class ReachGoal:
             l1 = math.hypot(ux, uz)
             dt = t - self._t[j]
             speed = l1 / dt if dt > 0.0 else 0.0
+            if not self._headed:  # the first heading: was the wrist already moving fast when first seen?
+                self._headed = True
+                self._mid_reach = t - self._t_first <= self.step / MID_REACH_SPEED_M_S
             if speed > self._peak_speed:
                 self._peak_speed = speed
-            elif speed < self.peak_ratio * self._peak_speed and speed >= self.min_speed:
-                self._past_peak = True
+            if speed < self.peak_ratio * self._peak_speed and speed >= self.min_speed:
+                self._below_peak += 1
+                # hysteresis: the noisy speed of a hand accelerating from rest dips below its running
+                # peak by chance; a path picked up mid-reach (already fast, decelerating) needs one frame
+                if self._below_peak >= (1 if self._mid_reach else self.peak_frames):
+                    self._past_peak = True
+            else:
+                self._below_peak = 0
             if speed >= self.min_speed:
                 th1 = math.atan2(ux, uz)
                 kappa = 0.0
@@ -315,6 +372,7 @@ class ReachGoal:
             self._run += 1
         else:
             self._run_id, self._run = best, 1
+        self.settled = self._past_peak or (self.settle > 0.0 and self._progress(x, z) >= self.settle)
         d0 = self._d0[best]
         self.covered_frac = (d0 - math.hypot(self._goal[best, 0] - x, self._goal[best, 1] - z)) / d0 if d0 > 0.0 else 1.0
         self.best_posterior = float(self._post[best])
@@ -339,6 +397,7 @@ class ReachGoal:
             self._goal2[k, 0] = obj[k, 0] - self.lateral * rx - self.short * ax
             self._goal2[k, 1] = obj[k, 2] - self.lateral * rz - self.short * az
             self._d0[k] = math.hypot(gx - x, gz - z)
+        self._d0_mean = float(np.mean(self._d0)) if obj.shape[0] else 0.0
 
     def _age(self, idx: int) -> int:
         """How many samples back from the newest ``idx`` is."""
@@ -360,7 +419,7 @@ class ReachGoal:
 
     def _evidence(self, x: float, z: float, th1: float, kappa: float, speed: float, plane_best: int) -> None:
         ev = self._ev
-        sa = self.sigma_ang if self._past_peak else self.sigma_early
+        sa = self._tolerance(x, z)
         for k in range(ev.shape[0]):
             val = self._goal_loglik(self._goal[k, 0], self._goal[k, 1], x, z, th1, kappa, speed, sa)
             if self.other_p > 0.0:
@@ -372,13 +431,29 @@ class ReachGoal:
                 val += self.plane_weight
             ev[k] = val
 
+    def _progress(self, x: float, z: float) -> float:
+        """Horizontal travel from the first sample over the mean first-sample-to-goal distance."""
+        return math.hypot(x - self._x0, z - self._z0) / self._d0_mean if self._d0_mean > 0.0 else 1.0
+
+    def _tolerance(self, x: float, z: float) -> float:
+        """Angular tolerance: sigma_early at the start, narrowing linearly to sigma_ang once the wrist has
+        covered goal_settle_frac of the (mean) way to the goals, or at once when it is past its peak speed."""
+        if self._past_peak:
+            return self.sigma_ang
+        if self.settle <= 0.0:
+            return self.sigma_early
+        f = self._progress(x, z)
+        if f >= self.settle:
+            return self.sigma_ang
+        return self.sigma_ang + (self.sigma_early - self.sigma_ang) * (1.0 - f / self.settle)
+
     def _goal_loglik(self, gx: float, gz: float, x: float, z: float, th1: float, kappa: float, speed: float,
                      sa: float) -> float:
         qx, qz = gx - x, gz - z
         d = math.hypot(qx, qz)
-        turn = self.curv_gain * kappa * d * 0.5
+        turn = kappa * d * 0.5  # the chord of an arc of curvature kappa over d turns by kappa d / 2
         turn = MAX_TURN_RAD if turn > MAX_TURN_RAD else (-MAX_TURN_RAD if turn < -MAX_TURN_RAD else turn)
-        delta = _wrap(math.atan2(qx, qz) - (th1 + turn))
+        delta = _wrap(math.atan2(qx, qz) - (th1 + self.curv_gain * turn))
         miss = d * math.sin(delta) if abs(delta) < 0.5 * math.pi else d
         val = -0.5 * miss * miss / (self.sigma_m * self.sigma_m + sa * sa * d * d)
         if self.stop_tau > 0.0 and self._past_peak:
@@ -404,13 +479,14 @@ class ReachGoal:
     def _commits(self, travel: float) -> bool:
         if self._obj.shape[0] == 1 and self.objects_confirmed:
             return travel >= self.single_travel
-        return self.commit.observe(self.best_posterior, self._run, travel, self.covered_frac)
+        return self.commit.observe(self.best_posterior, self._run, travel, self.covered_frac, self.settled)
 
 
 class PosteriorCommit:
     """The reach-goal commit rule on one frame's numbers (also replayed by ``tools/tune_intent.py``).
 
-    Commit when ``posterior >= commit_posterior`` for ``commit_frames`` frames in a row of the
+    Commit when the heading has settled (``settled``: past the peak speed or ``goal_settle_frac``
+    of the way), ``posterior >= commit_posterior`` for ``commit_frames`` frames in a row of the
     same running object (``run``) and ``travel >= min_travel_m``; at the latest when the wrist
     has covered ``fallback_frac`` of the way to the running goal (``covered_frac``).
     """
@@ -421,9 +497,9 @@ class PosteriorCommit:
         self.min_travel_m = float(min_travel_m)
         self.fallback_frac = float(fallback_frac)
 
-    def observe(self, posterior: float, run: int, travel: float, covered_frac: float) -> bool:
+    def observe(self, posterior: float, run: int, travel: float, covered_frac: float, settled: bool = True) -> bool:
         if travel < self.min_travel_m:
             return False
-        if posterior >= self.commit_posterior and run >= self.commit_frames:
+        if settled and posterior >= self.commit_posterior and run >= self.commit_frames:
             return True
         return covered_frac >= self.fallback_frac
