@@ -25,41 +25,56 @@ from the newest sample at least ``goal_step_m`` away from the current one; the
 previous heading ``theta0`` the same one step further back. Curvature
 ``kappa = wrap(theta1 - theta0) / mean segment length`` (rad/m).
 
-Evidence per object, each frame the wrist moves at least ``goal_min_speed_m_s``: the
-path is extrapolated as an arc of that curvature, and the direction from the wrist
-``p`` toward ``g_k`` (distance ``d_k``) is compared with the arc's chord toward that
-distance, ``theta1 + clip(goal_curvature_gain * kappa * d_k / 2, +-60 deg)``. With
+Evidence per object, each frame with a heading (at most ``goal_step_m / goal_min_speed_m_s``
+old): the path is extrapolated as an arc of that curvature, and the direction from the
+wrist ``p`` toward ``g_k`` (distance ``d_k``) is compared with the arc's chord toward that
+distance, ``theta1 + goal_curvature_gain * clip(kappa * d_k / 2, +-60 deg)``. With
 ``delta_k`` that angle difference, the miss ``m_k = d_k sin(delta_k)`` (``d_k`` when the
 goal is behind), and a tolerance that is angular far away and metric close by::
 
-    e_k = -m_k^2 / (2 (goal_sigma_m^2 + (goal_sigma_deg * d_k)^2))
+    e_k = -m_k^2 / (2 (goal_sigma_m^2 + (sigma * d_k)^2))
 
-Speed profile (where the path will STOP, ``goal_stop_tau_s > 0``): a hand that
-decelerates will not go much farther than ``v * goal_stop_tau_s``; a goal whose
+How far the heading is trusted follows the speed profile. Early in a reach from rest the
+heading says little (kinesis: 45-70 deg rms error in the first third of the way, ~17 deg
+by half of it): ``sigma`` narrows linearly from ``goal_sigma_early_deg`` at the first
+sample to ``goal_sigma_deg`` once the wrist has covered ``goal_settle_frac`` of the mean
+first-sample-to-goal distance, or at once when it is past its peak speed (speed below
+``goal_peak_ratio`` x the peak so far for ``goal_peak_frames`` frames in a row, so that
+tracking noise on an accelerating hand does not fake the peak; one frame for a path
+picked up mid-reach, i.e. whose first heading formed within ``goal_step_m`` / 0.5 m/s of
+the first sample). Either condition makes the heading ``settled``.
+
+Stop cue (where the path will STOP, ``goal_stop_tau_s > 0``, past the peak only): a hand
+that decelerates will not go much farther than ``v * goal_stop_tau_s``; a goal whose
 distance along the heading ``d_k cos(delta_k)`` lies beyond that by ``x`` adds
-``-x^2 / (2 goal_stop_sigma_m^2)`` (one-sided: an accelerating hand at the start of
-a reach may go much farther than its speed says, never less far).
-
-The paper's planes (``goal_plane_weight > 0``): an internal MTR-GIE (the [intent]
-MTR-GIE keys) runs on the same samples; its running estimate gets ``+goal_plane_weight``.
+``-x^2 / (2 goal_stop_sigma_m^2)``. Other side (``goal_other_side_p > 0``): each object's
+likelihood is a mixture with its mirrored pre-grasp point (a hand that comes round the
+other side). The paper's planes (``goal_plane_weight > 0``): an internal MTR-GIE (the
+[intent] MTR-GIE keys) runs on the same samples; its running estimate gets
+``+goal_plane_weight``. (The leave-objects-out search on real reaches turned all three
+off; they stay selectable.)
 
 The log-likelihoods ``L_k`` are the evidence averaged over the last ~``goal_memory_m``
-of path (``L += (1 - exp(-ds / goal_memory_m)) (e - L)``, ``ds`` the horizontal step),
-not summed: neighbouring samples are not independent, and an average keeps the
-posterior ``softmax(L)`` calibrated so that a confidence threshold means something.
+of path (``L += (1 - exp(-ds / goal_memory_m)) (e - L)``, ``ds`` the horizontal path since
+the previous evidence), not summed: neighbouring samples are not independent, and an
+average keeps the posterior ``softmax(L)`` calibrated so that a threshold means something.
 
-Commit: the running estimate (argmax of ``L``) is committed at the first frame where
-its posterior is at least ``goal_commit_posterior`` over ``goal_commit_frames``
-consecutive frames and the wrist has travelled ``goal_min_travel_m`` from its first
-sample; at the latest once the wrist has covered ``goal_fallback_frac`` of the way
-from its first sample to the running goal (a reach that never gets confident still
-gets a decision before its end). With exactly one confirmed object on the table
-(``objects_confirmed``, as MTR-GIE) there is nothing to tell apart: commit once the
-wrist has travelled ``single_object_travel_m``.
+Commit (``PosteriorCommit``): the running estimate (argmax of ``L``) is committed at the
+first frame where the heading has settled, its posterior is at least
+``goal_commit_posterior`` over ``goal_commit_frames`` consecutive frames and the wrist
+has travelled ``goal_min_travel_m`` from its first sample; at the latest once the wrist
+has covered ``goal_fallback_frac`` of the way from its first sample to the running goal
+(a reach that never gets confident still gets a decision). With exactly one confirmed
+object on the table (``objects_confirmed``, as MTR-GIE) there is nothing to tell apart:
+commit once the wrist has travelled ``single_object_travel_m``.
 
-Degenerate cases: a non-finite sample is skipped (state unchanged); before the first
-heading (``too_few_points``) and while the wrist has never moved faster than the
-speed floor (``not_moving``) there is no running estimate; no objects ->
+Head turns (``update_objects``): fed each new detector result, the estimator fits the
+camera's rotation since ``reset`` to the re-detected object centres and rotates later
+wrist samples back into the reset-time frame (see the method).
+
+Degenerate cases: a non-finite sample is skipped (state unchanged); no running estimate
+before the first heading (``too_few_points``, or ``not_moving`` once the wrist has been
+slower than ``goal_min_speed_m_s`` for ``goal_step_m / goal_min_speed_m_s``); no objects ->
 ``no_objects``. ``update`` allocates nothing and costs O(number of objects) plus a
 bounded search back in a ring of ``CAPACITY`` samples.
 """
