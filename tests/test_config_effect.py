@@ -110,6 +110,10 @@ SIM_ROWS: list[tuple[str, Any, Callable[[Any], Any], Callable[[Any, Any], bool]]
     ("detector_min_visible", 0.9, lambda rig: rig.sim_detector.min_visible, lambda new, old: new == 0.9 != old),
     ("emg_trigger_delay_s", 2.0, _closes_1s_after_arrival, lambda new, old: old and not new),
     ("hand_model", "ideal", _hand_latency_s, lambda new, old: new == (0.0, 0.0) and old[0] > 0.04),
+    ("reach_model", "minjerk", lambda rig: type(rig.world.new_trial(0, 0.0) and rig.world._t().plan).__name__,
+     lambda new, old: new == "ReachPlan" and old == "HumanReachPlan"),
+    ("reach_slowdown", 3.0, lambda rig: rig.world.new_trial(0, 0.0).reach_duration_s,
+     lambda new, old: math.isclose(new, 2.0 * old, rel_tol=1e-6)),
 ]
 
 
@@ -146,8 +150,8 @@ PIPELINE_ROWS: list[tuple[str, str, Any, Callable[[Pipeline], Any]]] = [
     ("intent", "method", "head-vmc", lambda p: type(p.intent).__name__ == "HeadVmc"),
     ("intent", "method", "hand-vmc", lambda p: type(p.intent).__name__ == "HandVmc"),
     ("intent", "hand_side", "left", lambda p: p.controller.hand_side == "left"),
-    ("intent", "commit_frames", 17, lambda p: p.intent.commit.k == 17),
-    ("intent", "min_travel_m", 0.33, lambda p: p.intent.commit.min_travel_m == 0.33),
+    ("intent", "goal_commit_frames", 7, lambda p: p.intent.commit.commit_frames == 7),
+    ("intent", "goal_commit_posterior", 0.7, lambda p: p.intent.commit.commit_posterior == 0.7),
     ("loop", "margin_ms", 7.0, lambda p: p.monitor.budget_ns == p.loop.period_ns - 7_000_000),
     ("loop", "max_consecutive_misses", 9, lambda p: p.monitor.max_consecutive_misses == 9),
     ("loop", "recover_frames", 11, lambda p: p.monitor.recover_frames == 11),
@@ -169,6 +173,12 @@ PIPELINE_ROWS: list[tuple[str, str, Any, Callable[[Pipeline], Any]]] = [
 def test_each_key_reaches_the_component_that_uses_it(section, key, value, check):
     with _pipeline({section: {key: value}}) as pipe:
         assert check(pipe), (section, key, value)
+
+
+def test_mtr_gie_keys_reach_the_papers_estimator():
+    with _pipeline({"intent": {"method": "mtr-gie", "commit_frames": 17, "min_travel_m": 0.33}}) as pipe:
+        assert type(pipe.intent).__name__ == "MtrGie"
+        assert pipe.intent.commit.k == 17 and pipe.intent.commit.min_travel_m == 0.33
 
 
 def test_static_mc_is_no_intent_method_of_a_vision_session():

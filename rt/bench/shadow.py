@@ -38,8 +38,11 @@ class ShadowIntent(PipelineListener):
     def on_objects(self, pipe: Any, objects: list, reset: bool) -> None:
         if reset:
             self._reset(objects)
-        else:  # as the pipeline does: a second detector result that agrees confirms the table
-            for est in self.estimators.values():
+        else:  # as the pipeline does: the estimators see the table again (head-turn compensation),
+            for est in self.estimators.values():  # a second detector result that agrees confirms it
+                update = getattr(est, "update_objects", None)
+                if update is not None:
+                    update(objects)
                 if hasattr(est, "objects_confirmed"):
                     est.objects_confirmed = True
 

@@ -331,6 +331,9 @@ class Pipeline:
                 listeners.on_objects(self, known, True)
             return
         self.controller.update_objects(known, self.now_s())
+        update = getattr(self.intent, "update_objects", None)
+        if update is not None:  # the estimator compensates the head's turn from re-detected objects
+            update(known)
         if len(known) == n_known:
             self._set_objects_confirmed(True)
         est = self.est
