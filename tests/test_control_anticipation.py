@@ -69,3 +69,30 @@ def test_no_preshape_without_confidence_an_object_or_when_off():
     assert not pre.into(0.0, None, objects, wrist, semi, out)
     assert not off.into(0.0, Est("cup", 0.99), objects, wrist, semi, out)
     assert np.all(out == 7.0)  # untouched
+
+
+@dataclass
+class ScoredEst:
+    running: str | None
+    confidence: float | None
+    scores: np.ndarray
+    score_ids: list[str]
+
+
+def test_with_scores_the_preshape_is_the_posterior_weighted_mean_of_the_candidates():
+    lib, pre = _preshape()
+    cup = SceneObject("cup", "cup", (0.0, 0.1, 0.7), (0.08, 0.1, 0.08))
+    fork = SceneObject("fork", "fork", (0.2, 0.1, 0.7), (0.02, 0.02, 0.18))
+    objects = {"cup": cup, "fork": fork}
+    wrist = np.array([0.1, 0.1, 0.45])
+    semi = np.radians([30.0, 30.0, 30.0, 30.0, 10.0, 30.0])
+
+    def f_of(obj):
+        f = lib.lookup(obj.class_name, size_m=np.asarray(obj.size), hand="right").entry.function
+        return pre.limits.clip_into(np.asarray(f.evaluate(math.dist(wrist, obj.xyz))), np.empty(6))
+
+    mix = (0.9 * f_of(cup) + 0.1 * f_of(fork)) / 1.0
+    out = np.zeros(6)
+    assert pre.into(0.0, ScoredEst("cup", 0.9, np.array([0.9, 0.1]), ["cup", "fork"]), objects, wrist, semi, out)
+    assert pre.weight == 1.0 and np.allclose(out, mix)
+    assert not np.allclose(out, f_of(cup))  # the runner-up weighs in

@@ -9,10 +9,12 @@ paper:
 - **pre-shaping** (``control.preshape``): before the commit, when the estimator names a
   leading object with confidence ``c`` (``IntentEstimate.confidence``: the reach-goal
   estimator's posterior; MTR-GIE has none and is never pre-shaped), the target moves from
-  the semi-fist toward that object's F(D) by ``w = clip((c - preshape_from) /
-  (preshape_full - preshape_from), 0, 1)``. When the leading object changes, its F(D)
-  takes over at the controller's rate limit (no jump); at the commit the target is F(D)
-  of the committed object, where a correct pre-shape already is.
+  the semi-fist toward the expected gesture by ``w = clip((c - preshape_from) /
+  (preshape_full - preshape_from), 0, 1)``: the posterior-weighted mean of every
+  candidate's F(D) (``IntentEstimate.scores``; the leader's F alone without scores).
+  While the estimator hesitates the fingers take what the candidates' gestures share; as
+  the posterior settles, the leader's. The controller's rate limit smooths every change;
+  at the commit the target is F(D) of the committed object, where a correct pre-shape is.
 - **lead** (``control.lead_s``): F is evaluated at the distance the wrist will have
   ``lead_s`` from now (D + dD/dt * lead_s, dD/dt from a least-squares line through the last
   ``LEAD_WINDOW_S`` of D), never below d_min: the fingers get there when the wrist does.
@@ -86,6 +88,7 @@ class Preshape:
         self.lead = Lead(lead_s)
         self._functions: dict[str, Any] = {}  # per object id: the library's F (one lookup per trial)
         self._f = np.zeros(6)
+        self._g = np.zeros(6)
         self.weight = 0.0
         self.leading: str | None = None
 
@@ -104,9 +107,25 @@ class Preshape:
             self._functions[obj.id] = f
         return f
 
+    def _f_at(self, now: float, obj: Any, wrist: np.ndarray, lead: Lead | None, out: np.ndarray) -> None:
+        """``out`` = F of ``obj`` at the wrist's distance (``lead``: that far ahead), in limits."""
+        f = self._function(obj)
+        d = math.dist((float(wrist[0]), float(wrist[1]), float(wrist[2])), obj.xyz)
+        if lead is not None:
+            d = lead.ahead(now, d, f.d_min)
+        if hasattr(f, "evaluate_into"):
+            f.evaluate_into(d, out)
+        else:
+            out[:] = f.evaluate(d)
+        self.limits.clip_into(out, out)
+
     def into(self, now: float, estimate: Any, objects: dict[str, Any], wrist: np.ndarray, semi_fist: np.ndarray,
              out: np.ndarray) -> bool:
-        """``out`` = the pre-shaped target; False (``out`` untouched) when there is none."""
+        """``out`` = the pre-shaped target; False (``out`` untouched) when there is none.
+
+        With per-object scores (``estimate.scores`` / ``score_ids``) the shape is the
+        posterior-weighted mean of every candidate's F(D): while the estimator hesitates the
+        fingers take the gesture the candidates share, and the leader's own once it leads."""
         self.weight = 0.0
         if not self.enabled or estimate is None:
             return False
@@ -121,14 +140,23 @@ class Preshape:
         if lead_id != self.leading:
             self.lead.reset()  # another object: its own distance history
             self.leading = lead_id
-        f = self._function(obj)
-        d = math.dist((float(wrist[0]), float(wrist[1]), float(wrist[2])), obj.xyz)
-        d = self.lead.ahead(now, d, f.d_min)
-        if hasattr(f, "evaluate_into"):
-            f.evaluate_into(d, self._f)
+        scores = getattr(estimate, "scores", None)
+        ids = getattr(estimate, "score_ids", None)
+        if scores is None or ids is None or len(ids) != len(scores):
+            self._f_at(now, obj, wrist, self.lead, self._f)
         else:
-            self._f[:] = f.evaluate(d)
-        self.limits.clip_into(self._f, self._f)
+            self._f[:] = 0.0
+            total = 0.0
+            for oid, p in zip(ids, scores, strict=True):
+                cand = objects.get(oid)
+                if cand is None or not p > 0.0:
+                    continue
+                self._f_at(now, cand, wrist, self.lead if oid == lead_id else None, self._g)
+                self._f += p * self._g
+                total += float(p)
+            if total <= 0.0:
+                return False
+            self._f /= total
         out[:] = semi_fist + w * (self._f - semi_fist)
         self.weight = w
         return True

@@ -70,6 +70,8 @@ class IntentEstimate:
     line_method  MTR-GIE: "two-plane" (eq. 5-8) or "pca" (degenerate-case fallback); "" otherwise
     confidence   how sure the estimator is of ``running`` (0..1: a posterior), or None when it
                  has no such measure (MTR-GIE); the controller pre-shapes on it
+    scores       per-object posterior (the estimator's array, updated in place), aligned with
+                 ``score_ids``; None when the estimator has none
     """
 
     running: str | None = None
@@ -83,12 +85,16 @@ class IntentEstimate:
     reason: str = TOO_FEW_POINTS
     line_method: str = ""
     confidence: float | None = None
+    scores: np.ndarray | None = None
+    score_ids: list[str] | None = None
 
     def copy(self) -> IntentEstimate:
         return IntentEstimate(
             self.running, self.committed, self.committed_t, self.line_point.copy(),
             self.line_dir.copy(), self.valid_line, self.n_points, self.travel_m,
             self.reason, self.line_method, self.confidence,
+            None if self.scores is None else self.scores.copy(),
+            None if self.score_ids is None else list(self.score_ids),
         )
 
     def clear(self) -> None:
@@ -103,6 +109,8 @@ class IntentEstimate:
         self.reason = TOO_FEW_POINTS
         self.line_method = ""
         self.confidence = None
+        self.scores = None
+        self.score_ids = None
 
 
 class IntentEstimator(Protocol):

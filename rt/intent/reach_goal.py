@@ -391,7 +391,9 @@ class ReachGoal:
         d0 = self._d0[best]
         self.covered_frac = (d0 - math.hypot(self._goal[best, 0] - x, self._goal[best, 1] - z)) / d0 if d0 > 0.0 else 1.0
         self.best_posterior = float(self._post[best])
-        e.confidence = self.best_posterior  # the controller pre-shapes on it (rt.control.anticipation)
+        e.confidence = self.best_posterior  # the controller pre-shapes on them (rt.control.anticipation)
+        e.scores = self._post
+        e.score_ids = self._ids
         if e.committed is None and self._commits(e.travel_m):
             e.committed = e.running
             e.committed_t = t

@@ -94,6 +94,9 @@ def _scores(est: Any) -> dict[str, float] | list[float] | None:
     """The estimator's per-object scores where it exposes them (``est.scores``: a mapping id
     -> score, or a sequence in the order of the objects of its ``reset``)."""
     scores = getattr(est, "scores", None)
+    ids = getattr(est, "score_ids", None)
+    if scores is not None and ids is not None:
+        return {str(k): float(v) for k, v in zip(ids, scores, strict=False)}
     if scores is None:
         return None
     if hasattr(scores, "items"):
