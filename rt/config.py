@@ -178,6 +178,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "detector_min_visible": Key(NUM, 0.15, "SIL detector stage: an object whose visible fraction (not occluded, inside the image) is below this is not reported", _range(0.0, 1.0)),
         "hold_s": Key(NUM, 1.5, "how long the simulated user holds still at the grasp point (s)", _range(0.0, 30.0)),
         "min_hold_force_n": Key(NUM, 1.0, "grasp success: every required DOF pushes at least this (N)", _range(0.0, 20.0)),
+        "render": Key(str, "auto", "SIL camera render: auto (roi in --fast sessions unless a listener reads whole frames, "
+                      "else full) | full (every pixel of every frame) | roi (only the pixels the pipeline reads: around the "
+                      "wrist marker, and the objects and detection boxes when the detector runs; --fast only; docs/sim.md)",
+                      _choice("auto", "full", "roi")),
         "emg_trigger_delay_s": Key(NUM, 0.3, "Static-MC: the simulated user's myoelectric close trigger comes this long after "
                                    "the wrist has arrived (s)", _range(0.0, 5.0)),
     },

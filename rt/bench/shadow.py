@@ -19,6 +19,8 @@ class ShadowIntent(PipelineListener):
     one (by identity: ``rig.is_intended``), and at which DoC along the true wrist path
     (``rig.decision_doc``)."""
 
+    reads_frames = False  # only the snapshot's wrist and the detections: the SIL may render just what the pipeline reads
+
     def __init__(self, cfg_intent: Any, methods: list[str]) -> None:
         self.methods = list(methods)
         self.estimators = {m: make_estimator(m, cfg_intent) for m in self.methods}

@@ -103,6 +103,16 @@ class SilRig(Rig):
         self.angle_map = AngleMap.load(cfg.hand.calibration or None)
         self.sim_detector = SimDetector.from_config(self.world, cfg)
         self.estimator = ObjectEstimator()
+        # [sim] render: "roi" renders only what the pipeline reads (lockstep only: the detector
+        # runs on the frame just rendered); a listener that reads whole frames needs "full"
+        self.render_setting = str(getattr(cfg.sim, "render", "auto"))
+        if self.render_setting == "roi" and not fast:
+            from rt.errors import ConfigError
+
+            raise ConfigError(f"{cfg.source}: sim.render = 'roi' needs --fast (a real-time SIL's detector thread reads "
+                              "frames the camera has already moved past); use 'auto' or 'full'")
+        self.world.render_mode = "roi" if fast and self.render_setting in ("auto", "roi") else "full"
+        self.whole_frame_readers: list[str] = []
         self.lock = threading.RLock()
         self.link: Any = None
         self.hand: Any = None
@@ -135,11 +145,32 @@ class SilRig(Rig):
     def attach(self, hand_io: Any) -> None:
         self.hand_io = hand_io
 
+    def whole_frames_read_by(self, readers: list[str]) -> None:
+        """The pipeline's listeners that read whole frames (``reads_frames``; a recorder, a
+        viewer): with any, ``sim.render = "auto"`` renders every pixel."""
+        self.whole_frame_readers = list(readers)
+        if not readers:
+            return
+        if self.render_setting == "roi":
+            from rt.errors import ConfigError
+
+            raise ConfigError(f"{self.cfg.source}: sim.render = 'roi': listener(s) {', '.join(readers)} read whole "
+                              "frames; use 'auto' or 'full'")
+        self.world.render_mode = "full"
+
+    def render_note(self) -> str:
+        if self.world.render_mode == "roi":
+            return ("SIL render 'roi' (sim.render): each frame renders only what the pipeline reads (colour + depth "
+                    "around the wrist marker; the objects' visibility and the detection boxes' depth when the detector "
+                    "runs); every other pixel is black with depth 0; a rendered pixel equals the full render's")
+        why = f" (listeners reading whole frames: {', '.join(self.whole_frame_readers)})" if self.whole_frame_readers else ""
+        return f"SIL render 'full' (sim.render = {self.render_setting!r}): every pixel of every frame{why}"
+
     def describe(self) -> RigInfo:
         return RigInfo(kind="sil", camera="SIMULATED D455 (rt.sim ray-cast world)", detector=self.sim_detector.description,
                        hand=self.link.description if self.link is not None else "EMULATED RH56",
                        simulated_camera=True, simulated_detector=True, emulated_hand=True, ground_truth=True,
-                       notes=[*SIL_NOTES, self.sim_detector.description])
+                       notes=[*SIL_NOTES, self.sim_detector.description, self.render_note()])
 
     def selftest_checks(self) -> list[tuple[str, Callable[[], str]]]:
         from rt.runtime.selftest import check_hand
@@ -150,6 +181,8 @@ class SilRig(Rig):
     def detect(self, frame: Frame) -> list[FoundObject]:
         with self.lock:
             dets = self.sim_detector.detect_frame(frame)
+            if dets:  # "roi" render: the depth the estimates below read (no-op in "full")
+                self.world.render_depth(frame, [d.box for d in dets], grow=max(0.5, float(self.estimator.plane_margin)))
         out = []
         for det in dets:
             est = self.estimator.estimate(frame.depth, frame.intrinsics, det.box)

@@ -83,6 +83,10 @@ class Pipeline:
                                        lockstep=self.lockstep)
         period = int(round(1e9 / rate_hz))
         self.listeners = Listeners(listeners, events)
+        if hasattr(rig, "whole_frames_read_by"):
+            # a listener reads whole camera frames unless it says otherwise (``reads_frames =
+            # False``): the SIL then renders every pixel (docs/sim.md, "Render modes")
+            rig.whole_frames_read_by([type(x).__name__ for x in self.listeners.items if getattr(x, "reads_frames", True)])
         self.snap = FrameSnapshot()
         names = STAGES_LOCKSTEP if self.lockstep else STAGES_RT
         if self.listeners:

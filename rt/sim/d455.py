@@ -112,19 +112,27 @@ def table_starts(offs: np.ndarray, n_pix: int, table_len: int = NOISE_TABLE) -> 
 
 @kernel
 def sensor_kernel(zbuf, depth_out, color, gauss, unif, cnoise, starts, k, min_z, max_z, depth_scale,
-                  p_base, p_edge, edge_rel, p_border, border_px, add_color):  # pragma: no cover - numba
+                  p_base, p_edge, edge_rel, p_border, border_px, add_color,
+                  x0=0, y0=0, x1=-1, y1=-1):  # pragma: no cover - numba
     """zbuf (float32 z, inf = no return) -> uint16 depth with noise and drops; add the
     integer colour noise table ``cnoise`` to ``color`` in place when ``add_color``.
     Pixel p reads gauss[starts[0] + p], unif[starts[1] + p], colour channel value j
-    (flat index) cnoise[starts[2] + j] (``table_starts``)."""
+    (flat index) cnoise[starts[2] + j] (``table_starts``), so a pixel's output does not
+    depend on the region it is computed in. Region: x0 <= u < x1, y0 <= v < y1 (x1 / y1
+    = -1: the whole width / height); the depth-step rule reads ``zbuf`` one pixel around
+    it, which must hold the frame's z there."""
     h = zbuf.shape[0]
     w = zbuf.shape[1]
     inv_scale = 1.0 / depth_scale
     p_top = max(p_base, max(p_edge, p_border))
     g0 = starts[0]
     u0 = starts[1]
-    for v in range(h):
-        for u in range(w):
+    rx0 = max(x0, 0)
+    ry0 = max(y0, 0)
+    rx1 = w if x1 < 0 else min(x1, w)
+    ry1 = h if y1 < 0 else min(y1, h)
+    for v in range(ry0, ry1):
+        for u in range(rx0, rx1):
             pix = v * w + u
             z = zbuf[v, u]
             out = 0
@@ -150,9 +158,10 @@ def sensor_kernel(zbuf, depth_out, color, gauss, unif, cnoise, starts, k, min_z,
     if add_color:
         flat = color.reshape(-1)
         c0 = starts[2]
-        for j in range(flat.shape[0]):
-            xi = np.int32(flat[j]) + np.int32(cnoise[c0 + j])
-            flat[j] = min(max(xi, 0), 255)
+        for v in range(ry0, ry1):  # each row's span of the region is contiguous in ``flat``
+            for j in range(3 * (v * w + rx0), 3 * (v * w + rx1)):
+                xi = np.int32(flat[j]) + np.int32(cnoise[c0 + j])
+                flat[j] = min(max(xi, 0), 255)
 
 
 def sensor_numpy(zbuf: np.ndarray, color: np.ndarray, gauss: np.ndarray, unif: np.ndarray, starts: np.ndarray,

@@ -39,6 +39,9 @@ NO_HIT = np.float32(np.inf)
 MAX_OBJECTS = 16
 STAT_FULL, STAT_VISIBLE, STAT_VIS_BOX, STAT_FULL_BOX = 0, 1, 2, 6
 STAT_COLS = 10
+# ``raycast_kernel`` flags: shade colour, set the silhouette mask, run the statistics pass
+RC_COLOR, RC_MASK, RC_STATS = 1, 2, 4
+RC_ALL = RC_COLOR | RC_MASK | RC_STATS
 
 
 def pack_primitives(prims: list[tuple[Primitive, int]], out: np.ndarray) -> int:
@@ -305,7 +308,7 @@ def _hit_row(prim, dx, dy, dz):  # pragma: no cover - numba
 
 @kernel
 def raycast_kernel(cam, rects, n, fx, fy, cx, cy, to_light, ambient, zbuf, idbuf, color, maskbuf,
-                   stats):  # pragma: no cover - numba
+                   stats, x0=0, y0=0, x1=-1, y1=-1, flags=RC_ALL):  # pragma: no cover - numba
     """Render the n camera-frame primitives over the buffers ``background_kernel``
     filled: zbuf float32 [H, W] (z in metres, inf = no hit), idbuf int16 [H, W] (object
     id), color uint8 [H, W, 3]; then the visibility statistics of the objects (ids 0 ..
@@ -318,9 +321,24 @@ def raycast_kernel(cam, rects, n, fx, fy, cx, cy, to_light, ambient, zbuf, idbuf
     as ``SceneRenderer`` packs them, and a part both behind another object and below the
     table top would count); the statistics pass reads and clears it over the objects'
     rectangles. Visible pixels are those whose final id is k (not hidden by the arm or
-    another object)."""
+    another object).
+
+    Region (``rt.sim.world`` "roi" render): only pixels with x0 <= u < x1, y0 <= v < y1 are
+    cast (x1 / y1 = -1: the image's width / height); ``flags`` (``RC_*``): ``RC_COLOR``
+    shade into ``color``, ``RC_MASK`` set the silhouette bits, ``RC_STATS`` run the
+    statistics pass at the end (over the objects' whole rectangles: every pixel of them
+    must have been cast with ``RC_MASK`` since the last pass). Each pixel's result does
+    not depend on the region it was cast in."""
     inv_fx = 1.0 / fx
     inv_fy = 1.0 / fy
+    height = zbuf.shape[0]
+    width = zbuf.shape[1]
+    rx1 = width if x1 < 0 else min(x1, width)
+    ry1 = height if y1 < 0 else min(y1, height)
+    rx0 = max(x0, 0)
+    ry0 = max(y0, 0)
+    shade = (flags & RC_COLOR) != 0
+    do_mask = (flags & RC_MASK) != 0
     for i in range(n):
         prim = cam[i]
         ident = int(prim[K_ID])
@@ -331,18 +349,20 @@ def raycast_kernel(cam, rects, n, fx, fy, cx, cy, to_light, ambient, zbuf, idbuf
         c0 = prim[K_COL]
         c1 = prim[K_COL + 1]
         c2 = prim[K_COL + 2]
-        for v in range(rects[i, 1], rects[i, 3]):
+        for v in range(max(rects[i, 1], ry0), min(rects[i, 3], ry1)):
             dy = (v - cy) * inv_fy
-            for u in range(rects[i, 0], rects[i, 2]):
+            for u in range(max(rects[i, 0], rx0), min(rects[i, 2], rx1)):
                 dx = (u - cx) * inv_fx
                 t, nx, ny, nz = _hit_row(prim, dx, dy, 1.0)
-                if bit != 0 and (t < zbuf[v, u] or (t < np.inf and idbuf[v, u] >= 0)):
+                if do_mask and bit != 0 and (t < zbuf[v, u] or (t < np.inf and idbuf[v, u] >= 0)):
                     # in front of the background planes (a part below the table top is
                     # not silhouette), or behind another primitive (occluded)
                     maskbuf[v, u] = maskbuf[v, u] | bit
                 if t < zbuf[v, u]:
                     zbuf[v, u] = t
                     idbuf[v, u] = ident
+                    if not shade:
+                        continue
                     if emissive:
                         color[v, u, 0] = int(c0)
                         color[v, u, 1] = int(c1)
@@ -359,7 +379,8 @@ def raycast_kernel(cam, rects, n, fx, fy, cx, cy, to_light, ambient, zbuf, idbuf
                         color[v, u, 0] = int(min(c0 * s, 255.0))
                         color[v, u, 1] = int(min(c1 * s, 255.0))
                         color[v, u, 2] = int(min(c2 * s, 255.0))
-    _visibility_stats(cam, rects, n, idbuf, maskbuf, stats)
+    if (flags & RC_STATS) != 0:
+        _visibility_stats(cam, rects, n, idbuf, maskbuf, stats)
 
 
 @helper
@@ -434,12 +455,14 @@ def visibility_numpy(idbuf: np.ndarray, silhouettes: dict[int, np.ndarray]) -> n
 
 
 @kernel
-def background_kernel(rot_wc, cam_pos, fx, fy, cx, cy, env, env_bgr, zbuf, idbuf, color):  # pragma: no cover - numba
+def background_kernel(rot_wc, cam_pos, fx, fy, cx, cy, env, env_bgr, zbuf, idbuf, color,
+                      x0=0, y0=0, x1=-1, y1=-1, write_color=True):  # pragma: no cover - numba
     """Initialise the buffers with the environment, all planes in the world frame:
     the table top (y = env[0], x in [env[1], env[2]], z in [env[3], env[4]]), the floor
     (y = env[5]) and the back wall (z = env[6]). ``env_bgr`` [3, 3]: shaded colours of
     table, floor, wall (flat, id -2, -3, -4); no hit: colour env_bgr-independent black,
-    z = inf, id -1."""
+    z = inf, id -1. Only the pixels x0 <= u < x1, y0 <= v < y1 (x1 / y1 = -1: the whole
+    width / height); ``write_color`` False leaves ``color`` untouched."""
     height = zbuf.shape[0]
     width = zbuf.shape[1]
     inv_fx = 1.0 / fx
@@ -447,9 +470,11 @@ def background_kernel(rot_wc, cam_pos, fx, fy, cx, cy, env, env_bgr, zbuf, idbuf
     px = cam_pos[0]
     py = cam_pos[1]
     pz = cam_pos[2]
-    for v in range(height):
+    rx1 = width if x1 < 0 else min(x1, width)
+    ry1 = height if y1 < 0 else min(y1, height)
+    for v in range(max(y0, 0), ry1):
         b = (v - cy) * inv_fy
-        for u in range(width):
+        for u in range(max(x0, 0), rx1):
             a = (u - cx) * inv_fx
             wx = rot_wc[0, 0] * a + rot_wc[0, 1] * b + rot_wc[0, 2]
             wy = rot_wc[1, 0] * a + rot_wc[1, 1] * b + rot_wc[1, 2]
@@ -477,11 +502,14 @@ def background_kernel(rot_wc, cam_pos, fx, fy, cx, cy, env, env_bgr, zbuf, idbuf
             zbuf[v, u] = best
             if which < 0:
                 idbuf[v, u] = -1
-                color[v, u, 0] = 0
-                color[v, u, 1] = 0
-                color[v, u, 2] = 0
+                if write_color:
+                    color[v, u, 0] = 0
+                    color[v, u, 1] = 0
+                    color[v, u, 2] = 0
             else:
                 idbuf[v, u] = -2 - which
+                if not write_color:
+                    continue
                 color[v, u, 0] = int(env_bgr[which, 0])
                 color[v, u, 1] = int(env_bgr[which, 1])
                 color[v, u, 2] = int(env_bgr[which, 2])
@@ -652,6 +680,8 @@ class SceneRenderer:
         self.to_light_cam = np.zeros(3)
         self.n_static = 0
         self.n = 0
+        self._rot_wc = np.eye(3)
+        self._cam_pos = np.zeros(3)
 
     def set_static(self, prims: list[tuple[Primitive, int]]) -> None:
         self.n_static = pack_primitives(prims, self.world)
@@ -662,11 +692,53 @@ class SceneRenderer:
 
     def render(self, rot_cw: np.ndarray, t_cw: np.ndarray, rot_wc: np.ndarray, cam_pos: np.ndarray) -> None:
         """Fill ``zbuf`` (z in metres, inf = nothing), ``idbuf`` and ``color`` for the
-        camera pose x_cam = rot_cw x_world + t_cw (rot_wc = rot_cw^T, cam_pos its centre)."""
+        camera pose x_cam = rot_cw x_world + t_cw (rot_wc = rot_cw^T, cam_pos its centre),
+        and the visibility statistics ``stats``."""
+        self.begin(rot_cw, t_cw, rot_wc, cam_pos)
+        self.render_region(0, 0, self.width, self.height, RC_ALL)
+
+    # ---- region rendering (``SimWorld`` render mode "roi"): ``begin`` once per frame, then
+    # any number of ``render_region`` calls; a pixel's result does not depend on the regions
+
+    def begin(self, rot_cw: np.ndarray, t_cw: np.ndarray, rot_wc: np.ndarray, cam_pos: np.ndarray) -> None:
+        """Set the frame's pose: light direction, primitives in the camera frame and their
+        screen rectangles (``cam``, ``rects``); no pixel is touched."""
         self.to_light_cam[:] = rot_cw @ self.to_light_world
-        background_kernel(rot_wc, cam_pos, self.fx, self.fy, self.cx, self.cy, self.env, self.env_bgr,
-                          self.zbuf, self.idbuf, self.color)
+        self._rot_wc = rot_wc
+        self._cam_pos = cam_pos
         to_camera_kernel(self.world, self.n, rot_cw, t_cw, self.fx, self.fy, self.cx, self.cy,
                          self.width, self.height, self.cam, self.rects)
+
+    def render_region(self, x0: int, y0: int, x1: int, y1: int, flags: int) -> None:
+        """Background planes and primitives over the pixels x0 <= u < x1, y0 <= v < y1 of
+        the pose set by ``begin`` (``flags``: ``RC_*``; without ``RC_COLOR`` the colour
+        buffer is left untouched, without ``RC_STATS`` no statistics pass)."""
+        color = (flags & RC_COLOR) != 0
+        background_kernel(self._rot_wc, self._cam_pos, self.fx, self.fy, self.cx, self.cy, self.env, self.env_bgr,
+                          self.zbuf, self.idbuf, self.color, int(x0), int(y0), int(x1), int(y1), color)
         raycast_kernel(self.cam, self.rects, self.n, self.fx, self.fy, self.cx, self.cy,
-                       self.to_light_cam, self.ambient, self.zbuf, self.idbuf, self.color, self.maskbuf, self.stats)
+                       self.to_light_cam, self.ambient, self.zbuf, self.idbuf, self.color, self.maskbuf, self.stats,
+                       int(x0), int(y0), int(x1), int(y1), int(flags))
+
+    def stats_pass(self) -> None:
+        """The visibility statistics of the objects (``stats``) from the pixels cast with
+        ``RC_MASK`` since the last pass (every pixel of the objects' rectangles must have
+        been); clears the mask."""
+        raycast_kernel(self.cam, self.rects, self.n, self.fx, self.fy, self.cx, self.cy,
+                       self.to_light_cam, self.ambient, self.zbuf, self.idbuf, self.color, self.maskbuf, self.stats,
+                       0, 0, 0, 0, RC_STATS)
+
+    def rect_of(self, ids: np.ndarray | None = None, emissive: bool = False) -> tuple[int, int, int, int] | None:
+        """Union of the screen rectangles (``begin``) of the primitives whose id is in
+        ``ids`` (or, with ``emissive``, of the emissive ones): (u0, v0, u1, v1), u1 / v1
+        exclusive; None when none is on screen."""
+        n = self.n
+        if emissive:
+            sel = self.cam[:n, K_EMIT] > 0.5
+        else:
+            sel = np.isin(self.cam[:n, K_ID], ids)
+        r = self.rects[:n][sel]
+        r = r[(r[:, 2] > r[:, 0]) & (r[:, 3] > r[:, 1])]
+        if len(r) == 0:
+            return None
+        return int(r[:, 0].min()), int(r[:, 1].min()), int(r[:, 2].max()), int(r[:, 3].max())

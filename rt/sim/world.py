@@ -30,7 +30,7 @@ from rt.sim.d455 import (
 )
 from rt.sim.objects import CLASSES, approach_frame, grip_point_local, object_size
 from rt.sim.reach import ReachParams, ReachPlan, min_jerk, plan_reach
-from rt.sim.render import MAX_OBJECTS, STAT_COLS, SceneRenderer
+from rt.sim.render import MAX_OBJECTS, RC_COLOR, RC_MASK, STAT_COLS, SceneRenderer
 
 try:  # the intent room's type (same fields)
     from rt.intent.base import SceneObject
@@ -46,6 +46,10 @@ except ImportError:  # pragma: no cover - only while the intent room is absent
 
 SEMI_FIST_RAD = np.radians([30.0, 30.0, 30.0, 30.0, 10.0, 30.0])
 VISIBILITY_FRAMES = 256  # renders whose per-object visibility is kept for the detector stage
+RENDER_MODES = ("full", "roi")
+# "roi": pixels rendered around the marker's screen rectangle (the tracker's depth window
+# is 3 px around a centroid inside it)
+MARKER_MARGIN_PX = 4
 REST_H = np.array([-0.15, 0.0, 1.0])
 REST_N = np.array([-0.35, 0.94, 0.0])
 
@@ -109,6 +113,25 @@ class _Trial:
     grips: list[np.ndarray] = field(default_factory=list)
 
 
+def grow_rect(rect: tuple[int, int, int, int], pad_px: int, intr) -> tuple[int, int, int, int]:  # noqa: ANN001
+    """(u0, v0, u1, v1) (u1 / v1 exclusive) grown by ``pad_px`` on every side, clipped to the image."""
+    x0, y0, x1, y1 = rect
+    return max(x0 - pad_px, 0), max(y0 - pad_px, 0), min(x1 + pad_px, intr.width), min(y1 + pad_px, intr.height)
+
+
+def grow_box(box, grow: float, pad_px: int, intr) -> tuple[int, int, int, int]:  # noqa: ANN001
+    """Pixel rectangle (u0, v0, u1, v1; u1 / v1 exclusive) of a detection box (x1, y1, x2, y2)
+    grown by ``grow`` x its larger side + ``pad_px`` on every side, clipped to the image:
+    what an object estimate of the box reads (``rt.perception.objects``: the box, its
+    support-plane margin and its centre-depth fallback) when ``grow`` >= the estimator's
+    ``plane_margin`` and >= 0.5."""
+    bx1, by1, bx2, by2 = (float(v) for v in box)
+    x0, y0 = math.floor(bx1), math.floor(by1)
+    x1, y1 = math.floor(bx2) + 1, math.floor(by2) + 1
+    m = int(math.ceil(grow * max(x1 - x0, y1 - y0))) + int(pad_px)
+    return grow_rect((x0, y0, x1, y1), m, intr)
+
+
 class SimWorld:
     """See the module docstring. ``layout`` "multi" (three objects) or "single";
     ``spacing_m`` None = drawn per trial from 0.30/0.25/0.20/0.15 m."""
@@ -152,6 +175,15 @@ class SimWorld:
         self._trial_serial = 0
         self._vis = np.zeros((VISIBILITY_FRAMES, MAX_OBJECTS, STAT_COLS), dtype=np.int32)
         self._vis_key = np.full((VISIBILITY_FRAMES, 2), -1, dtype=np.int64)
+        # render mode (docs/sim.md, "Render modes"): "full" every pixel; "roi" only the pixels
+        # the pipeline reads (SilRig chooses it for --fast sessions)
+        self._render_mode = "full"
+        self.marker_margin_px = MARKER_MARGIN_PX
+        self._dirty: list[tuple[int, int, int, int]] = []  # "roi": rectangles written since the last blank
+        self._frame_key: tuple[int, int] = (-1, -1)  # (trial serial, frame index) of the last render
+        self._stats_done = False
+        self._starts = np.zeros(3, dtype=np.int64)
+        self.render_counts = {"frames": 0, "pixels": 0, "stats_pixels": 0, "depth_pixels": 0, "stale_depth_reads": 0}
 
     @classmethod
     def from_config(cls, cfg, seed: int | None = None, layout: str | None = None) -> SimWorld:  # noqa: ANN001 - rt.config.Config
@@ -165,6 +197,22 @@ class SimWorld:
         return cls(seed=int(sim.seed if seed is None else seed), layout=sim.layout if layout is None else layout,
                    spacing_m=float(sim.spacing_m) or None, camera_width=width, head_turn_gain=float(sim.head_turn_gain),
                    sensor=sensor, hold_s=float(sim.hold_s), min_hold_force_n=float(sim.min_hold_force_n))
+
+    @property
+    def render_mode(self) -> str:
+        """"full" (every pixel of every frame) or "roi" (only what the pipeline reads: the
+        marker's surroundings each frame, the objects' visibility and a detection's depth
+        when asked for; docs/sim.md, "Render modes")."""
+        return self._render_mode
+
+    @render_mode.setter
+    def render_mode(self, mode: str) -> None:
+        if mode not in RENDER_MODES:
+            raise ValueError(f"SimWorld.render_mode must be one of {', '.join(RENDER_MODES)}, got {mode!r}")
+        if mode != self._render_mode:
+            self._render_mode = mode
+            self._dirty = [(0, 0, self.intrinsics.width, self.intrinsics.height)]  # blank everything once
+            self._frame_key = (-1, -1)
 
     # ------------------------------------------------------------------ trials
 
@@ -281,34 +329,140 @@ class SimWorld:
 
     def render(self, t: float, frame_index: int) -> tuple[np.ndarray, np.ndarray]:
         """Render the RGB-D frame at time t into the world's buffers: (bgr uint8
-        [H, W, 3], depth uint16 [H, W]); valid until the next call."""
+        [H, W, 3], depth uint16 [H, W]); valid until the next call.
+
+        ``render_mode`` "full": every pixel. "roi": only the pixels around the white marker
+        (colour and depth; ``marker_region``); every other pixel is black with depth 0 (and
+        z inf, id -1). The objects' visibility (``visibility``) and the depth a detection
+        reads (``render_depth``) are rendered when they are asked for, for this frame only.
+        A rendered pixel is the same in both modes (docs/sim.md, "Render modes")."""
         self.last_render = (float(t), int(frame_index))
         pose = self.camera_pose_at(t)
         wp = self.wrist_pose_at(t)
         prims = arm.hand_primitives(wp.position, wp.h, wp.n, wp.forearm, self.hand_alpha)
         r = self._renderer
         r.set_dynamic([(p, 100) for p in prims])
-        rot_cw = pose.rot_cw
-        r.render(np.ascontiguousarray(rot_cw), pose.t_cw, np.ascontiguousarray(pose.rot_wc), pose.pos)
+        rot_cw = np.ascontiguousarray(pose.rot_cw)
+        rot_wc = np.ascontiguousarray(pose.rot_wc)
         s = self.sensor
-        sensor_kernel(r.zbuf, self.depth, r.color, self.noise.gauss, self.noise.unif, self.noise.color_noise(s.color_sigma),
-                      table_starts(self.noise.offsets(frame_index), self.depth.size), s.depth_k_per_m, s.min_z_m, s.max_z_m, self.intrinsics.depth_scale,
-                      s.drop_base, s.drop_edge, s.edge_step_rel, s.drop_border, s.border_px, s.color_sigma > 0)
+        self._starts = table_starts(self.noise.offsets(frame_index), self.depth.size)
         slot = int(frame_index) % VISIBILITY_FRAMES
-        self._vis[slot] = r.stats
+        self._frame_key = (self._trial_serial, int(frame_index))
+        self.render_counts["frames"] += 1
+        if self.render_mode == "full":
+            r.render(rot_cw, pose.t_cw, rot_wc, pose.pos)
+            self._sensor(0, 0, self.intrinsics.width, self.intrinsics.height, s.color_sigma > 0)
+            self._dirty.clear()
+            self._store_visibility(slot, int(frame_index))
+            self.render_counts["pixels"] += self.depth.size
+            return r.color, self.depth
+        self._blank_dirty()
+        r.begin(rot_cw, pose.t_cw, rot_wc, pose.pos)
+        self._vis_key[slot] = -1  # this frame's visibility: rendered when asked for
+        self._stats_done = False
+        rect = r.rect_of(emissive=True)
+        if rect is not None:
+            self._render_rect(grow_rect(rect, self.marker_margin_px, self.intrinsics), color=True)
+        return r.color, self.depth
+
+    # ------------------------------------------------------------------ "roi" render mode
+
+    def _sensor(self, x0: int, y0: int, x1: int, y1: int, color: bool) -> None:
+        s, r = self.sensor, self._renderer
+        sensor_kernel(r.zbuf, self.depth, r.color, self.noise.gauss, self.noise.unif, self.noise.color_noise(s.color_sigma),
+                      self._starts, s.depth_k_per_m, s.min_z_m, s.max_z_m, self.intrinsics.depth_scale,
+                      s.drop_base, s.drop_edge, s.edge_step_rel, s.drop_border, s.border_px, bool(color),
+                      int(x0), int(y0), int(x1), int(y1))
+
+    def _render_rect(self, rect: tuple[int, int, int, int], color: bool) -> None:
+        """Depth (and with ``color`` the colour) of the pixels of ``rect`` (clipped), as the
+        full render gives them: z one pixel around it too (the depth-step rule reads it)."""
+        x0, y0, x1, y1 = rect
+        if x1 <= x0 or y1 <= y0:
+            return
+        intr = self.intrinsics
+        zx0, zy0, zx1, zy1 = max(x0 - 1, 0), max(y0 - 1, 0), min(x1 + 1, intr.width), min(y1 + 1, intr.height)
+        r = self._renderer
+        r.render_region(zx0, zy0, zx1, zy1, RC_COLOR if color else 0)
+        if color:  # the one-pixel apron is z only: no colour outside the rectangle
+            c = r.color
+            c[zy0:y0, zx0:zx1] = 0
+            c[y1:zy1, zx0:zx1] = 0
+            c[zy0:zy1, zx0:x0] = 0
+            c[zy0:zy1, x1:zx1] = 0
+        self._dirty.append((zx0, zy0, zx1, zy1))
+        self._sensor(x0, y0, x1, y1, color and self.sensor.color_sigma > 0)
+        self.render_counts["pixels"] += (x1 - x0) * (y1 - y0)
+
+    def _blank_dirty(self) -> None:
+        """Clear what the last frame rendered (black, depth 0, z inf, id -1)."""
+        r = self._renderer
+        for x0, y0, x1, y1 in self._dirty:
+            r.zbuf[y0:y1, x0:x1] = np.inf
+            r.idbuf[y0:y1, x0:x1] = -1
+            r.color[y0:y1, x0:x1] = 0
+            self.depth[y0:y1, x0:x1] = 0
+        self._dirty.clear()
+
+    def _store_visibility(self, slot: int, frame_index: int) -> None:
+        self._vis[slot] = self._renderer.stats
         self._vis_key[slot, 0] = self._trial_serial
         self._vis_key[slot, 1] = int(frame_index)
-        return r.color, self.depth
+
+    def _current(self, frame_index: int) -> bool:
+        """True when ``frame_index`` is the last render, in the current trial."""
+        return self._frame_key == (self._trial_serial, int(frame_index))
+
+    def _render_visibility(self) -> None:
+        """"roi": cast the objects' rectangles (z, ids, silhouette mask) and count their
+        visibility for the last render."""
+        r = self._renderer
+        n_obj = min(len(self._t().placed), MAX_OBJECTS)
+        for k in range(n_obj):
+            rect = r.rect_of(np.array([k], dtype=np.float64))
+            if rect is None:
+                continue
+            r.render_region(*rect, RC_MASK)
+            self._dirty.append(rect)
+            self.render_counts["stats_pixels"] += (rect[2] - rect[0]) * (rect[3] - rect[1])
+        r.stats_pass()
+        self._stats_done = True
+        self._store_visibility(self._frame_key[1] % VISIBILITY_FRAMES, self._frame_key[1])
+
+    def render_depth(self, frame, boxes, grow: float = 0.5, pad_px: int = 2) -> int:  # noqa: ANN001 - rt.camera.base.Frame
+        """"roi" render mode: render the depth that an object estimate of each box reads
+        (the box grown by ``grow`` x its larger side + ``pad_px`` on every side, clipped)
+        for the last render, into the world's depth and into ``frame.depth`` (a copy of it,
+        e.g. a frame ring's slot); colour is not rendered. Returns the pixels rendered; 0
+        in "full" mode (everything is rendered). A frame that is not the last render cannot
+        be completed any more: counted in ``render_counts["stale_depth_reads"]``."""
+        if self.render_mode == "full" or not boxes:
+            return 0
+        if not self._current(frame.index):
+            self.render_counts["stale_depth_reads"] += 1
+            return 0
+        done = 0
+        for rect in dict.fromkeys(grow_box(b, grow, pad_px, self.intrinsics) for b in boxes):  # a confusion repeats a box
+            self._render_rect(rect, color=False)
+            x0, y0, x1, y1 = rect
+            if frame.depth is not self.depth and x1 > x0 and y1 > y0:
+                frame.depth[y0:y1, x0:x1] = self.depth[y0:y1, x0:x1]
+            done += max(x1 - x0, 0) * max(y1 - y0, 0)
+        self.render_counts["depth_pixels"] += done
+        return done
 
     def visibility(self, frame_index: int) -> np.ndarray | None:
         """Per-object visibility of the render of ``frame_index`` in the current trial, or
         None when it was not rendered (or is more than ``VISIBILITY_FRAMES`` renders old):
         int32 [n_objects, STAT_COLS], row k = the trial's object k, columns
         ``rt.sim.render.STAT_*`` (silhouette pixels, visible pixels, visible and silhouette
-        pixel boxes). A copy."""
+        pixel boxes). A copy. In "roi" render mode the last render's is computed here, when
+        first asked for."""
         slot = int(frame_index) % VISIBILITY_FRAMES
         if self._vis_key[slot, 0] != self._trial_serial or self._vis_key[slot, 1] != int(frame_index):
-            return None
+            if self.render_mode == "full" or not self._current(frame_index) or self._stats_done:
+                return None
+            self._render_visibility()
         return self._vis[slot, : len(self._t().placed)].copy()
 
     @property
