@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rt.sim.objects import BOX, Primitive, box, capsule, cylinder, sphere
+from rt.sim.objects import BOX, Primitive, box, capsule, cross3, cylinder, sphere
 
 PALM_LENGTH = 0.085  # wrist -> MCP line along h
 PALM_HALF_THICK = 0.015  # palm surface offset along n
@@ -69,7 +69,7 @@ def hand_primitives(wrist: np.ndarray, h: np.ndarray, n: np.ndarray, forearm_dir
                     alpha: np.ndarray) -> list[Primitive]:
     """Forearm, cuff, marker, palm, four fingers and thumb for the angle vector alpha
     (radians, DOF order pinky, ring, middle, index, thumb_bend, thumb_rotation)."""
-    s = np.cross(h, n)
+    s = cross3(h, n)
     out: list[Primitive] = []
     f = forearm_dir / np.linalg.norm(forearm_dir)
     out.append(capsule(wrist + f * (CUFF_LEN + 0.01), wrist + f * FOREARM_LEN, FOREARM_R, FOREARM_BGR))

@@ -37,8 +37,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rt.jit import helper, kernel
 from rt.sim import arm
-from rt.sim.objects import CLASSES
+from rt.sim.objects import CLASSES, cross3
 
 N_DOF = 6
 THUMB_BEND, THUMB_ROT, INDEX, MIDDLE = 4, 5, 3, 2
@@ -114,7 +115,18 @@ def _links_dist(theta: np.ndarray, cx: float, cy: float, l1: float, l2: float, c
 def first_contact_angle(cx: float, cy: float, r: float, l1: float, l2: float, coupling: float,
                         theta_max: float, steps: int = 180) -> float:
     """Smallest theta in [0, theta_max] where a two-link finger touches the circle
-    (centre (cx, cy), radius r) in its plane; NaN if it never does."""
+    (centre (cx, cy), radius r) in its plane; NaN if it never does. A grid of ``steps``
+    intervals finds the first touching angle, 30 bisections refine it
+    (``first_contact_kernel``; ``first_contact_angle_np`` is its numpy reference)."""
+    if not (r > 0.0):
+        return math.nan
+    return float(first_contact_kernel(float(cx), float(cy), float(r), float(l1), float(l2), float(coupling),
+                                      float(theta_max), int(steps)))
+
+
+def first_contact_angle_np(cx: float, cy: float, r: float, l1: float, l2: float, coupling: float,
+                           theta_max: float, steps: int = 180) -> float:
+    """Numpy reference of ``first_contact_angle``."""
     if not (r > 0.0):
         return math.nan
     grid = np.linspace(0.0, theta_max, steps + 1)
@@ -135,6 +147,55 @@ def first_contact_angle(cx: float, cy: float, r: float, l1: float, l2: float, co
     return float(hi)
 
 
+@helper
+def _seg_dist_s(px, py, ax, ay, bx, by):  # pragma: no cover - numba
+    ux = bx - ax
+    uy = by - ay
+    ll = ux * ux + uy * uy
+    t = ((px - ax) * ux + (py - ay) * uy) / max(ll, 1e-18)
+    t = min(max(t, 0.0), 1.0)
+    dx = px - (ax + t * ux)
+    dy = py - (ay + t * uy)
+    return math.sqrt(dx * dx + dy * dy)
+
+
+@helper
+def _links_dist_s(theta, cx, cy, l1, l2, coupling):  # pragma: no cover - numba
+    kx = l1 * math.cos(theta)
+    ky = l1 * math.sin(theta)
+    a2 = theta * (1.0 + coupling)
+    tx = kx + l2 * math.cos(a2)
+    ty = ky + l2 * math.sin(a2)
+    return min(_seg_dist_s(cx, cy, 0.0, 0.0, kx, ky), _seg_dist_s(cx, cy, kx, ky, tx, ty))
+
+
+@kernel
+def first_contact_kernel(cx, cy, r, l1, l2, coupling, theta_max, steps):  # pragma: no cover - numba
+    """``first_contact_angle`` for r > 0: the same grid (theta_max * j / steps) and
+    bisection as the numpy reference, in scalar arithmetic."""
+    for j in range(steps + 1):
+        th = theta_max * j / steps
+        if _links_dist_s(th, cx, cy, l1, l2, coupling) <= r:
+            if j == 0:
+                return 0.0
+            lo = theta_max * (j - 1) / steps
+            hi = th
+            for _ in range(30):
+                mid = 0.5 * (lo + hi)
+                if _links_dist_s(mid, cx, cy, l1, l2, coupling) <= r:
+                    hi = mid
+                else:
+                    lo = mid
+            return hi
+    return math.nan
+
+
+def warm_kernels() -> None:
+    """Load (or, with an empty numba cache, compile) the contact kernel now, not at the
+    first contact inside a frame (``SimWorld`` calls it when built)."""
+    first_contact_kernel(0.02, 0.04, 0.03, arm.FINGER_L1, arm.FINGER_L2, arm.FINGER_COUPLING, FINGER_THETA_MAX, 180)
+
+
 @dataclass(frozen=True)
 class HandPlacement:
     """The grip part's centre in the hand frame: along the fingers from the MCP line
@@ -146,7 +207,7 @@ class HandPlacement:
 
 
 def placement(grip_world: np.ndarray, wrist: np.ndarray, h: np.ndarray, n: np.ndarray) -> HandPlacement:
-    s = np.cross(h, n)
+    s = cross3(h, n)
     mcp = wrist + h * arm.PALM_LENGTH + n * arm.PALM_HALF_THICK
     rel = grip_world - mcp
     return HandPlacement(float(rel @ h), float(rel @ n), float(rel @ s))

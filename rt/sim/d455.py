@@ -35,6 +35,7 @@ import numpy as np
 
 from rt.camera.base import Intrinsics
 from rt.jit import kernel
+from rt.sim.objects import cross3
 
 D455_FX_640 = 385.0
 D455_FX_848 = 425.0
@@ -85,6 +86,7 @@ class NoiseTables:
         self.unif = rng.random(NOISE_TABLE).astype(np.float32)
         self.seed = int(seed)
         self._color: dict[float, np.ndarray] = {}
+        self._drop_u: dict[int, float] = {}
 
     def color_noise(self, sigma: float) -> np.ndarray:
         """int16 table round(sigma * N(0, 1)) for the colour noise (cached per sigma)."""
@@ -99,8 +101,18 @@ class NoiseTables:
         return rng.integers(0, NOISE_TABLE, size=3).astype(np.int64)
 
     def frame_dropped(self, frame_index: int, p: float) -> bool:
-        rng = np.random.default_rng(np.random.SeedSequence([self.seed, 4551, int(frame_index)]))
-        return bool(rng.random() < p)
+        return self.frame_draw(frame_index) < p
+
+    def frame_draw(self, frame_index: int) -> float:
+        """U(0, 1) draw of frame ``frame_index`` for the drop test (memoised: the camera and
+        its schedule ask several times per frame)."""
+        k = int(frame_index)
+        u = self._drop_u.get(k)
+        if u is None:
+            if len(self._drop_u) > 4096:
+                self._drop_u.clear()
+            u = self._drop_u[k] = float(np.random.default_rng(np.random.SeedSequence([self.seed, 4551, k])).random())
+        return u
 
 
 def table_starts(offs: np.ndarray, n_pix: int, table_len: int = NOISE_TABLE) -> np.ndarray:
@@ -208,9 +220,9 @@ def look_at(cam_pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     z = target - cam_pos
     z = z / np.linalg.norm(z)
     down = np.array([0.0, 1.0, 0.0])
-    x = np.cross(down, z)
+    x = cross3(down, z)
     x = x / np.linalg.norm(x)
-    y = np.cross(z, x)
+    y = cross3(z, x)
     return np.stack([x, y, z], axis=1)
 
 

@@ -280,7 +280,9 @@ class SimDetector:
         intr = self.world.intrinsics
         out = []
         for o in self.world._t().placed:
-            pts = self._points.setdefault(o.class_name, _surface_points(o.class_name))
+            pts = self._points.get(o.class_name)
+            if pts is None:  # once per class (``setdefault`` would build the points on every call)
+                pts = self._points[o.class_name] = _surface_points(o.class_name)
             pc = (pts + o.base - pose.pos) @ pose.rot_wc  # world -> camera
             pc = pc[pc[:, 2] > 0.05]
             if len(pc) == 0:

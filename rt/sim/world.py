@@ -184,6 +184,7 @@ class SimWorld:
         self._stats_done = False
         self._starts = np.zeros(3, dtype=np.int64)
         self.render_counts = {"frames": 0, "pixels": 0, "stats_pixels": 0, "depth_pixels": 0, "stale_depth_reads": 0}
+        contact.warm_kernels()  # never compiled inside a frame
 
     @classmethod
     def from_config(cls, cfg, seed: int | None = None, layout: str | None = None) -> SimWorld:  # noqa: ANN001 - rt.config.Config
