@@ -100,6 +100,7 @@ SIM_ROWS: list[tuple[str, Any, Callable[[Any], Any], Callable[[Any, Any], bool]]
      lambda new, old: "(geometric)" in new and "(geometric)" not in old),
     ("detector_min_visible", 0.9, lambda rig: rig.sim_detector.min_visible, lambda new, old: new == 0.9 != old),
     ("emg_trigger_delay_s", 2.0, _closes_1s_after_arrival, lambda new, old: old and not new),
+    ("render", "full", lambda rig: rig.world.render_mode, lambda new, old: new == "full" and old == "roi"),
 ]
 
 

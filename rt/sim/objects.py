@@ -17,6 +17,7 @@ Colours are BGR uint8 and kept below 235 so that only the wrist marker is near w
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,12 +54,18 @@ class Primitive:
         )
 
     def bounding_sphere(self) -> tuple[np.ndarray, float]:
+        """(centre, radius) of a sphere holding the primitive (the renderer culls with it)."""
         if self.kind == SPHERE:
             return self.p0.copy(), self.radius
         if self.kind in (CAPSULE, CYLINDER):
             c = 0.5 * (self.p0 + self.p1)
-            return c, 0.5 * float(np.linalg.norm(self.p1 - self.p0)) + self.radius
-        return self.p0.copy(), float(np.linalg.norm(self.half))
+            return c, 0.5 * _norm3(self.p1 - self.p0) + self.radius
+        return self.p0.copy(), _norm3(self.half)
+
+
+def _norm3(v: np.ndarray) -> float:
+    x, y, z = float(v[0]), float(v[1]), float(v[2])
+    return math.sqrt(x * x + y * y + z * z)
 
 
 def _v(x: float, y: float, z: float) -> np.ndarray:

@@ -111,6 +111,8 @@ class _Trial:
     h_final: np.ndarray
     n_final: np.ndarray
     grips: list[np.ndarray] = field(default_factory=list)
+    centres: list[np.ndarray] = field(default_factory=list)  # bounding-box centres (world)
+    gaze_goal: np.ndarray = field(default_factory=lambda: np.zeros(3))  # the intended object's centre
 
 
 def grow_rect(rect: tuple[int, int, int, int], pad_px: int, intr) -> tuple[int, int, int, int]:  # noqa: ANN001
@@ -184,6 +186,7 @@ class SimWorld:
         self._stats_done = False
         self._starts = np.zeros(3, dtype=np.int64)
         self.render_counts = {"frames": 0, "pixels": 0, "stats_pixels": 0, "depth_pixels": 0, "stale_depth_reads": 0}
+        self._wrist_memo: tuple[tuple[int, float], WristPose] | None = None
         contact.warm_kernels()  # never compiled inside a frame
 
     @classmethod
@@ -245,6 +248,7 @@ class SimWorld:
                            reach_duration_s=plan.duration_s, end_s=plan.end_s + self.hold_s, start_distance_m=d0),
             placed=placed, plan=plan, intended=intended, h_final=h_f, n_final=n_f,
             grips=[o.base + grip_point_local(o.class_name) for o in placed],
+            centres=[o.centre_world() for o in placed], gaze_goal=centre.copy(),
         )
         objs = self.objects_in_camera(start_time_s)
         spec = self._trial.spec
@@ -277,6 +281,16 @@ class SimWorld:
     # ------------------------------------------------------------------ kinematics
 
     def wrist_pose_at(self, t: float) -> WristPose:
+        """The wrist's pose at t (world); the last one is kept (a frame asks for it from the
+        render and from the contact): do not modify the returned arrays."""
+        key = (self._trial_serial, float(t))
+        if self._wrist_memo is not None and self._wrist_memo[0] == key:
+            return self._wrist_memo[1]
+        pose = self._wrist_pose(t)
+        self._wrist_memo = (key, pose)
+        return pose
+
+    def _wrist_pose(self, t: float) -> WristPose:
         tr = self._t()
         tl = self._local(t)
         pos = tr.plan.position(tl)
@@ -299,7 +313,7 @@ class SimWorld:
         tr = self._t()
         tl = self._local(t)
         s, _, _ = min_jerk((tl - (tr.plan.onset_s - 0.15)) / 0.8)
-        goal = tr.intended.centre_world()
+        goal = tr.gaze_goal
         gaze = scene.REST_GAZE + self.head_turn_gain * s * (goal - scene.REST_GAZE)
         return CameraPose(look_at(scene.CAMERA_POS, gaze), scene.CAMERA_POS.copy())
 
@@ -316,8 +330,9 @@ class SimWorld:
     def objects_in_camera(self, t: float) -> list[SceneObject]:
         pose = self.camera_pose_at(t)
         out = []
-        for o in self._t().placed:
-            c = pose.to_camera(o.centre_world())
+        tr = self._t()
+        for o, centre in zip(tr.placed, tr.centres, strict=True):
+            c = pose.to_camera(centre)
             out.append(SceneObject(o.id, o.class_name, tuple(float(v) for v in c),
                                    tuple(float(v) for v in object_size(o.class_name))))
         return out
