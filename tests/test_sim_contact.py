@@ -27,6 +27,22 @@ def test_fingers_meet_a_big_object_earlier_than_a_small_one() -> None:
             assert a[0] > a[1] > a[2] > a[3], (gap, c, a)
 
 
+def test_contact_kernel_equals_its_numpy_reference() -> None:
+    rng = np.random.default_rng(0)
+    n_hit = 0
+    for _ in range(400):
+        r = rng.uniform(0.005, 0.06)
+        args = (rng.uniform(-0.03, 0.08), rng.uniform(0.0, 0.05) + r, r, arm.FINGER_L1 * rng.uniform(0.8, 1.0),
+                arm.FINGER_L2, rng.choice([0.6, 1.0]), rng.choice([contact.FINGER_THETA_MAX, contact.THUMB_THETA_MAX]))
+        a, b = contact.first_contact_angle(*args), contact.first_contact_angle_np(*args)
+        assert math.isnan(a) == math.isnan(b), args
+        if not math.isnan(a):
+            n_hit += 1
+            assert a == pytest.approx(b, abs=1e-12), args  # the grid's last bit aside (linspace vs j / steps)
+    assert 50 < n_hit < 400  # both outcomes sampled
+    assert math.isnan(contact.first_contact_angle(0.02, 0.04, 0.0, arm.FINGER_L1, arm.FINGER_L2, 1.0, 1.6))
+
+
 def test_farther_palm_means_later_contact_and_far_means_none() -> None:
     a = [_alpha(0.03, g, 0.02) for g in (0.0, 0.01, 0.02, 0.03)]
     assert a[0] < a[1] < a[2] < a[3]

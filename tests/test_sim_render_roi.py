@@ -9,7 +9,8 @@ kernels on the same pixels (a pixel's ray, z-buffer order, shading and sensor no
 the seeded tables at its own index, do not depend on the region it is rendered in), so any
 difference at all means a pixel was read that was not rendered, i.e. a bug, not noise.
 Measured before choosing it: 0 differences over `prosthand run --sim --fast --trials 12
---seed 3` (2678 frames, 540 detector runs) and the frame-level sweep below.
+--seed 3` (2678 frames, 2650 with a tracked wrist, 450 detector runs, 720 objects) and the
+frame-level sweep below.
 
 The sweep's precondition is checked too: in full renders no pixel outside the marker's
 screen rectangle passes the tracker's marker mask (only the emissive marker is near white),

@@ -9,6 +9,13 @@ drops), and the whole ``SimWorld.render`` call (which also builds the arm primit
 in wall time and in CPU time of the rendering thread ("render CPU": what one core spends,
 not inflated when other processes share the machine).
 Numba kernels run single-threaded (no parallel loops), so this is the one-core figure.
+
+The "roi" rows are the render mode of ``--fast`` sessions (docs/sim.md, "Render modes"): a
+second world renders the same frames with ``render_mode = "roi"`` (the marker's
+surroundings), and on every ``--detector-every``-th frame (the lockstep detector's 5 Hz at
+30 fps) what the detector stage asks for: the objects' visibility and the depth of its
+boxes (``roi detection`` = those two on that frame; ``roi per frame`` = the mean over
+all frames, in CPU time).
 """
 
 from __future__ import annotations
@@ -26,10 +33,13 @@ def main() -> int:
     ap.add_argument("--frames", type=int, default=200)
     ap.add_argument("--width", type=int, default=640, choices=(640, 848))
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--detector-every", type=int, default=6, help="roi: a detection every N-th frame (default 6)")
     args = ap.parse_args()
 
+    from rt.camera.base import Frame
     from rt.sim import SimWorld, arm
     from rt.sim.d455 import sensor_kernel, table_starts
+    from rt.sim.detector import SimDetector
     from rt.sim.render import background_kernel, raycast_kernel, to_camera_kernel
 
     w = SimWorld(seed=args.seed, camera_width=args.width)
@@ -38,7 +48,13 @@ def main() -> int:
     r = w._renderer
     s = w.sensor
     times: dict[str, list[float]] = {k: [] for k in ("background", "transform+cull", "raycast", "sensor", "render total",
-                                                     "render CPU")}
+                                                     "render CPU", "roi render CPU", "roi detection CPU",
+                                                     "roi per frame CPU")}
+    wr = SimWorld(seed=args.seed, camera_width=args.width)
+    wr.render_mode = "roi"
+    wr.new_trial(0)
+    det = SimDetector(wr)
+    wr.render(0.0, 0)
     for k in range(args.frames):
         t = spec.end_s * k / max(args.frames - 1, 1)
         t0 = time.perf_counter()
@@ -46,6 +62,22 @@ def main() -> int:
         w.render(t, k)
         times["render CPU"].append(time.thread_time() - c0)
         times["render total"].append(time.perf_counter() - t0)
+        c0 = time.thread_time()
+        color, depth = wr.render(t, k)
+        roi = time.thread_time() - c0
+        times["roi render CPU"].append(roi)
+        if k % args.detector_every == 0:
+            frame = Frame(k, t, color, depth, wr.intrinsics)
+            c0 = time.thread_time()
+            wr.visibility(k)  # what the detector stage asks for first (rendered now, kept for the frame)
+            extra = time.thread_time() - c0
+            boxes = [d.box for d in det.detect_frame(frame)]  # the stage itself: not a render, not timed
+            c0 = time.thread_time()
+            wr.render_depth(frame, boxes)
+            extra += time.thread_time() - c0
+            times["roi detection CPU"].append(extra)
+            roi += extra
+        times["roi per frame CPU"].append(roi)
         pose = w.camera_pose_at(t)
         wp = w.wrist_pose_at(t)
         r.set_dynamic([(p, 100) for p in arm.hand_primitives(wp.position, wp.h, wp.n, wp.forearm, w.hand_alpha)])

@@ -11,7 +11,10 @@
 - after each frame: the hand's read-back angles into the world (what the camera renders),
   and the world's contact into the emulator (the fingers stop on the object);
 - trials: the world draws each trial's table and intended object, and judges a grasp by
-  its contact rule (ground truth).
+  its contact rule (ground truth);
+- render (``[sim] render``, docs/sim.md "Render modes"): in lockstep the camera renders only
+  what the pipeline reads (around the marker; the objects and the boxes' depth when the
+  detector runs, asked for from ``detect``), unless a listener reads whole frames.
 
 Timing: frame k is captured at ``camera.t0_ns + k period`` on the loop clock. In real time
 the camera renders it ``loop.sim_render_ahead_ms`` early (``AheadClock``) and the grabber

@@ -34,7 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rt.camera.base import Intrinsics
-from rt.jit import kernel
+from rt.jit import helper, kernel
 from rt.sim.objects import cross3
 
 D455_FX_640 = 385.0
@@ -167,13 +167,25 @@ def sensor_kernel(zbuf, depth_out, color, gauss, unif, cnoise, starts, k, min_z,
                     if q > 0 and q < 65536:
                         out = q
             depth_out[v, u] = out
-    if add_color:
+    if add_color and rx1 > rx0 and ry1 > ry0:
         flat = color.reshape(-1)
         c0 = starts[2]
-        for v in range(ry0, ry1):  # each row's span of the region is contiguous in ``flat``
-            for j in range(3 * (v * w + rx0), 3 * (v * w + rx1)):
-                xi = np.int32(flat[j]) + np.int32(cnoise[c0 + j])
-                flat[j] = min(max(xi, 0), 255)
+        if rx0 == 0 and rx1 == w:  # whole rows: one contiguous span of ``flat``
+            _add_color_noise(flat, cnoise, c0, 3 * ry0 * w, 3 * ry1 * w)
+        else:
+            for v in range(ry0, ry1):  # each row's span of the region is contiguous in ``flat``
+                _add_color_noise(flat, cnoise, c0, 3 * (v * w + rx0), 3 * (v * w + rx1))
+
+
+@helper
+def _add_color_noise(flat, cnoise, c0, lo, hi):  # pragma: no cover - numba
+    """flat[lo:hi] += cnoise[c0 + lo : c0 + hi], clamped to 0..255 (on 1-D views from 0,
+    which the compiler vectorises)."""
+    sub = flat[lo:hi]
+    cn = cnoise[c0 + lo : c0 + hi]
+    for j in range(hi - lo):
+        xi = np.int32(sub[j]) + np.int32(cn[j])
+        sub[j] = min(max(xi, 0), 255)
 
 
 def sensor_numpy(zbuf: np.ndarray, color: np.ndarray, gauss: np.ndarray, unif: np.ndarray, starts: np.ndarray,

@@ -349,10 +349,12 @@ def raycast_kernel(cam, rects, n, fx, fy, cx, cy, to_light, ambient, zbuf, idbuf
         c0 = prim[K_COL]
         c1 = prim[K_COL + 1]
         c2 = prim[K_COL + 2]
-        for v in range(max(rects[i, 1], ry0), min(rects[i, 3], ry1)):
-            dy = (v - cy) * inv_fy
-            for u in range(max(rects[i, 0], rx0), min(rects[i, 2], rx1)):
-                dx = (u - cx) * inv_fx
+        for vs in range(max(rects[i, 1], ry0), min(rects[i, 3], ry1)):
+            dy = (vs - cy) * inv_fy
+            v = np.uint64(vs)  # unsigned indices (both bounds are >= 0): no negative-index fix-up
+            for us in range(max(rects[i, 0], rx0), min(rects[i, 2], rx1)):
+                dx = (us - cx) * inv_fx
+                u = np.uint64(us)
                 t, nx, ny, nz = _hit_row(prim, dx, dy, 1.0)
                 if do_mask and bit != 0 and (t < zbuf[v, u] or (t < np.inf and idbuf[v, u] >= 0)):
                     # in front of the background planes (a part below the table top is
@@ -462,7 +464,9 @@ def background_kernel(rot_wc, cam_pos, fx, fy, cx, cy, env, env_bgr, zbuf, idbuf
     (y = env[5]) and the back wall (z = env[6]). ``env_bgr`` [3, 3]: shaded colours of
     table, floor, wall (flat, id -2, -3, -4); no hit: colour env_bgr-independent black,
     z = inf, id -1. Only the pixels x0 <= u < x1, y0 <= v < y1 (x1 / y1 = -1: the whole
-    width / height); ``write_color`` False leaves ``color`` untouched."""
+    width / height); ``write_color`` False leaves ``color`` untouched. (The ray-plane code
+    is written out twice, once per case: a helper call or a colour test per pixel made the
+    full frame 20 % to 4x slower; indices are unsigned for the same reason, 15 %.)"""
     height = zbuf.shape[0]
     width = zbuf.shape[1]
     inv_fx = 1.0 / fx
@@ -470,49 +474,82 @@ def background_kernel(rot_wc, cam_pos, fx, fy, cx, cy, env, env_bgr, zbuf, idbuf
     px = cam_pos[0]
     py = cam_pos[1]
     pz = cam_pos[2]
+    rx0 = max(x0, 0)
     rx1 = width if x1 < 0 else min(x1, width)
     ry1 = height if y1 < 0 else min(y1, height)
-    for v in range(max(y0, 0), ry1):
-        b = (v - cy) * inv_fy
-        for u in range(max(x0, 0), rx1):
-            a = (u - cx) * inv_fx
-            wx = rot_wc[0, 0] * a + rot_wc[0, 1] * b + rot_wc[0, 2]
-            wy = rot_wc[1, 0] * a + rot_wc[1, 1] * b + rot_wc[1, 2]
-            wz = rot_wc[2, 0] * a + rot_wc[2, 1] * b + rot_wc[2, 2]
-            best = np.inf
-            which = -1
-            if wy > 1e-12:
-                t = (env[0] - py) / wy
-                if t > NEAR_M:
-                    hx = px + t * wx
-                    hz = pz + t * wz
-                    if hx >= env[1] and hx <= env[2] and hz >= env[3] and hz <= env[4]:
-                        best = t
-                        which = 0
-                if which < 0:
-                    t = (env[5] - py) / wy
+    if write_color:
+        for vs in range(max(y0, 0), ry1):
+            b = (vs - cy) * inv_fy
+            v = np.uint64(vs)  # unsigned indices: no negative-index fix-up per access
+            for us in range(rx0, rx1):
+                a = (us - cx) * inv_fx
+                u = np.uint64(us)
+                wx = rot_wc[0, 0] * a + rot_wc[0, 1] * b + rot_wc[0, 2]
+                wy = rot_wc[1, 0] * a + rot_wc[1, 1] * b + rot_wc[1, 2]
+                wz = rot_wc[2, 0] * a + rot_wc[2, 1] * b + rot_wc[2, 2]
+                best = np.inf
+                which = -1
+                if wy > 1e-12:
+                    t = (env[0] - py) / wy
                     if t > NEAR_M:
+                        hx = px + t * wx
+                        hz = pz + t * wz
+                        if hx >= env[1] and hx <= env[2] and hz >= env[3] and hz <= env[4]:
+                            best = t
+                            which = 0
+                    if which < 0:
+                        t = (env[5] - py) / wy
+                        if t > NEAR_M:
+                            best = t
+                            which = 1
+                if which != 0 and wz > 1e-12:
+                    t = (env[6] - pz) / wz
+                    if t > NEAR_M and t < best:
                         best = t
-                        which = 1
-            if which != 0 and wz > 1e-12:
-                t = (env[6] - pz) / wz
-                if t > NEAR_M and t < best:
-                    best = t
-                    which = 2
-            zbuf[v, u] = best
-            if which < 0:
-                idbuf[v, u] = -1
-                if write_color:
+                        which = 2
+                zbuf[v, u] = best
+                if which < 0:
+                    idbuf[v, u] = -1
                     color[v, u, 0] = 0
                     color[v, u, 1] = 0
                     color[v, u, 2] = 0
-            else:
-                idbuf[v, u] = -2 - which
-                if not write_color:
-                    continue
-                color[v, u, 0] = int(env_bgr[which, 0])
-                color[v, u, 1] = int(env_bgr[which, 1])
-                color[v, u, 2] = int(env_bgr[which, 2])
+                else:
+                    idbuf[v, u] = -2 - which
+                    color[v, u, 0] = int(env_bgr[which, 0])
+                    color[v, u, 1] = int(env_bgr[which, 1])
+                    color[v, u, 2] = int(env_bgr[which, 2])
+    else:
+        for vs in range(max(y0, 0), ry1):
+            b = (vs - cy) * inv_fy
+            v = np.uint64(vs)  # unsigned indices: no negative-index fix-up per access
+            for us in range(rx0, rx1):
+                a = (us - cx) * inv_fx
+                u = np.uint64(us)
+                wx = rot_wc[0, 0] * a + rot_wc[0, 1] * b + rot_wc[0, 2]
+                wy = rot_wc[1, 0] * a + rot_wc[1, 1] * b + rot_wc[1, 2]
+                wz = rot_wc[2, 0] * a + rot_wc[2, 1] * b + rot_wc[2, 2]
+                best = np.inf
+                which = -1
+                if wy > 1e-12:
+                    t = (env[0] - py) / wy
+                    if t > NEAR_M:
+                        hx = px + t * wx
+                        hz = pz + t * wz
+                        if hx >= env[1] and hx <= env[2] and hz >= env[3] and hz <= env[4]:
+                            best = t
+                            which = 0
+                    if which < 0:
+                        t = (env[5] - py) / wy
+                        if t > NEAR_M:
+                            best = t
+                            which = 1
+                if which != 0 and wz > 1e-12:
+                    t = (env[6] - pz) / wz
+                    if t > NEAR_M and t < best:
+                        best = t
+                        which = 2
+                zbuf[v, u] = best
+                idbuf[v, u] = -1 if which < 0 else -2 - which
 
 
 def background_numpy(rot_wc: np.ndarray, cam_pos: np.ndarray, fx: float, fy: float, cx: float, cy: float,

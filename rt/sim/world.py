@@ -187,6 +187,8 @@ class SimWorld:
         self._starts = np.zeros(3, dtype=np.int64)
         self.render_counts = {"frames": 0, "pixels": 0, "stats_pixels": 0, "depth_pixels": 0, "stale_depth_reads": 0}
         self._wrist_memo: tuple[tuple[int, float], WristPose] | None = None
+        self._arm_key: np.ndarray | None = None  # the arm pose whose primitives the renderer holds
+        self._arm_serial = -1
         contact.warm_kernels()  # never compiled inside a frame
 
     @classmethod
@@ -355,9 +357,12 @@ class SimWorld:
         self.last_render = (float(t), int(frame_index))
         pose = self.camera_pose_at(t)
         wp = self.wrist_pose_at(t)
-        prims = arm.hand_primitives(wp.position, wp.h, wp.n, wp.forearm, self.hand_alpha)
         r = self._renderer
-        r.set_dynamic([(p, 100) for p in prims])
+        arm_key = np.concatenate([wp.position, wp.h, wp.n, wp.forearm, self.hand_alpha])
+        if self._arm_key is None or self._arm_serial != self._trial_serial or not np.array_equal(arm_key, self._arm_key):
+            # the arm moved (else its packed primitives from the last frame are still right)
+            r.set_dynamic([(p, 100) for p in arm.hand_primitives(wp.position, wp.h, wp.n, wp.forearm, self.hand_alpha)])
+            self._arm_key, self._arm_serial = arm_key, self._trial_serial
         rot_cw = np.ascontiguousarray(pose.rot_cw)
         rot_wc = np.ascontiguousarray(pose.rot_wc)
         s = self.sensor
