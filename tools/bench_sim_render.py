@@ -40,7 +40,7 @@ def main() -> int:
     from rt.sim import SimWorld, arm
     from rt.sim.d455 import sensor_kernel, table_starts
     from rt.sim.detector import SimDetector
-    from rt.sim.render import background_kernel, raycast_kernel, to_camera_kernel
+    from rt.sim.render import RC_ALL, background_kernel, raycast_kernel, to_camera_kernel
 
     w = SimWorld(seed=args.seed, camera_width=args.width)
     spec = w.new_trial(0)
@@ -85,16 +85,17 @@ def main() -> int:
         t_cw = pose.t_cw
         r.to_light_cam[:] = rot_cw @ r.to_light_world
         a = time.perf_counter()
-        background_kernel(rot_wc, pose.pos, r.fx, r.fy, r.cx, r.cy, r.env, r.env_bgr, r.zbuf, r.idbuf, r.color)
+        full = (0, 0, r.width, r.height)  # the region arguments the world passes
+        background_kernel(rot_wc, pose.pos, r.fx, r.fy, r.cx, r.cy, r.env, r.env_bgr, r.zbuf, r.idbuf, r.color, *full, True)
         b = time.perf_counter()
         to_camera_kernel(r.world, r.n, rot_cw, t_cw, r.fx, r.fy, r.cx, r.cy, r.width, r.height, r.cam, r.rects)
         c = time.perf_counter()
         raycast_kernel(r.cam, r.rects, r.n, r.fx, r.fy, r.cx, r.cy, r.to_light_cam, r.ambient, r.zbuf, r.idbuf, r.color,
-                       r.maskbuf, r.stats)
+                       r.maskbuf, r.stats, *full, RC_ALL)
         d = time.perf_counter()
         sensor_kernel(r.zbuf, w.depth, r.color, w.noise.gauss, w.noise.unif, w.noise.color_noise(s.color_sigma),
                       table_starts(w.noise.offsets(k), w.depth.size), s.depth_k_per_m, s.min_z_m, s.max_z_m, 0.001, s.drop_base, s.drop_edge,
-                      s.edge_step_rel, s.drop_border, s.border_px, s.color_sigma > 0)
+                      s.edge_step_rel, s.drop_border, s.border_px, s.color_sigma > 0, *full)
         e = time.perf_counter()
         times["background"].append(b - a)
         times["transform+cull"].append(c - b)
