@@ -114,6 +114,7 @@ SIM_ROWS: list[tuple[str, Any, Callable[[Any], Any], Callable[[Any, Any], bool]]
      lambda new, old: new == "ReachPlan" and old == "HumanReachPlan"),
     ("reach_slowdown", 3.0, lambda rig: rig.world.new_trial(0, 0.0).reach_duration_s,
      lambda new, old: math.isclose(new, 2.0 * old, rel_tol=1e-6)),
+    ("render", "full", lambda rig: rig.world.render_mode, lambda new, old: new == "full" and old == "roi"),
 ]
 
 

@@ -11,7 +11,10 @@
 - after each frame: the hand's read-back angles into the world (what the camera renders),
   and the world's contact into the emulator (the fingers stop on the object);
 - trials: the world draws each trial's table and intended object, and judges a grasp by
-  its contact rule (ground truth).
+  its contact rule (ground truth);
+- render (``[sim] render``, docs/sim.md "Render modes"): in lockstep the camera renders only
+  what the pipeline reads (around the marker; the objects and the boxes' depth when the
+  detector runs, asked for from ``detect``), unless a listener reads whole frames.
 
 Timing: frame k is captured at ``camera.t0_ns + k period`` on the loop clock. In real time
 the camera renders it ``loop.sim_render_ahead_ms`` early (``AheadClock``) and the grabber
@@ -114,6 +117,16 @@ class SilRig(Rig):
         self.sim_detector = SimDetector.from_config(self.world, cfg)
         # the detector stage's boxes -> the real object estimator on the rendered depth
         self.path = DetectorPath(self._sim_detections, ObjectEstimator())
+        # [sim] render: "roi" renders only what the pipeline reads (lockstep only: the detector
+        # runs on the frame just rendered); a listener that reads whole frames needs "full"
+        self.render_setting = str(getattr(cfg.sim, "render", "auto"))
+        if self.render_setting == "roi" and not fast:
+            from rt.errors import ConfigError
+
+            raise ConfigError(f"{cfg.source}: sim.render = 'roi' needs --fast (a real-time SIL's detector thread reads "
+                              "frames the camera has already moved past); use 'auto' or 'full'")
+        self.world.render_mode = "roi" if fast and self.render_setting in ("auto", "roi") else "full"
+        self.whole_frame_readers: list[str] = []
         self.lock = threading.RLock()
         self.link: Any = None
         self.hand: Any = None
@@ -151,6 +164,27 @@ class SilRig(Rig):
     def attach(self, hand_io: Any) -> None:
         self.hand_io = hand_io
 
+    def whole_frames_read_by(self, readers: list[str]) -> None:
+        """The pipeline's listeners that read whole frames (``reads_frames``; a recorder, a
+        viewer): with any, ``sim.render = "auto"`` renders every pixel."""
+        self.whole_frame_readers = list(readers)
+        if not readers:
+            return
+        if self.render_setting == "roi":
+            from rt.errors import ConfigError
+
+            raise ConfigError(f"{self.cfg.source}: sim.render = 'roi': listener(s) {', '.join(readers)} read whole "
+                              "frames; use 'auto' or 'full'")
+        self.world.render_mode = "full"
+
+    def render_note(self) -> str:
+        if self.world.render_mode == "roi":
+            return ("SIL render 'roi' (sim.render): each frame renders only what the pipeline reads (colour + depth "
+                    "around the wrist marker; the objects' visibility and the detection boxes' depth when the detector "
+                    "runs); every other pixel is black with depth 0; a rendered pixel equals the full render's")
+        why = f" (listeners reading whole frames: {', '.join(self.whole_frame_readers)})" if self.whole_frame_readers else ""
+        return f"SIL render 'full' (sim.render = {self.render_setting!r}): every pixel of every frame{why}"
+
     def describe(self) -> RigInfo:
         notes = [*SIL_NOTES, self.sim_detector.description]
         if self.hand_port:
@@ -162,7 +196,7 @@ class SilRig(Rig):
                        hand=getattr(self, "hand_description", None) or (
                            f"hand on hand.port {self.hand_port}" if self.hand_port else "EMULATED RH56"),
                        simulated_camera=True, simulated_detector=True, emulated_hand=not self.hand_port,
-                       ground_truth=True, notes=notes)
+                       ground_truth=True, notes=[*notes, self.render_note()])
 
     def selftest_checks(self) -> list[tuple[str, Callable[[], str]]]:
         from rt.runtime.selftest import check_hand
@@ -172,7 +206,11 @@ class SilRig(Rig):
     # ---------------------------------------------------------------- frames
     def _sim_detections(self, frame: Frame) -> list:
         with self.lock:
-            return self.sim_detector.detect_frame(frame)
+            dets = self.sim_detector.detect_frame(frame)
+            if dets:  # "roi" render: the depth the estimates read (no-op in "full")
+                self.world.render_depth(frame, [d.box for d in dets],
+                                        grow=max(0.5, float(self.path.estimator.plane_margin)))
+            return dets
 
     def detect(self, frame: Frame) -> list[FoundObject]:
         return self.path(frame)

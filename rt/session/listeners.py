@@ -49,7 +49,11 @@ class FrameSnapshot:
 
 
 class PipelineListener:
-    """No-op hooks (module docstring); override what you need."""
+    """No-op hooks (module docstring); override what you need. ``reads_frames``: whether the
+    listener reads whole camera frames (from ``pipe.ring``: a recorder, a viewer); a listener
+    that does not sets it False, so a ``--fast`` SIL may render only what the pipeline reads."""
+
+    reads_frames = True
 
     def on_session_start(self, pipe: Any) -> None:
         return None

@@ -34,7 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from rt.camera.base import Intrinsics
-from rt.jit import kernel
+from rt.jit import helper, kernel
+from rt.sim.objects import cross3
 
 D455_FX_640 = 385.0
 D455_FX_848 = 425.0
@@ -85,6 +86,7 @@ class NoiseTables:
         self.unif = rng.random(NOISE_TABLE).astype(np.float32)
         self.seed = int(seed)
         self._color: dict[float, np.ndarray] = {}
+        self._drop_u: dict[int, float] = {}
 
     def color_noise(self, sigma: float) -> np.ndarray:
         """int16 table round(sigma * N(0, 1)) for the colour noise (cached per sigma)."""
@@ -99,8 +101,18 @@ class NoiseTables:
         return rng.integers(0, NOISE_TABLE, size=3).astype(np.int64)
 
     def frame_dropped(self, frame_index: int, p: float) -> bool:
-        rng = np.random.default_rng(np.random.SeedSequence([self.seed, 4551, int(frame_index)]))
-        return bool(rng.random() < p)
+        return self.frame_draw(frame_index) < p
+
+    def frame_draw(self, frame_index: int) -> float:
+        """U(0, 1) draw of frame ``frame_index`` for the drop test (memoised: the camera and
+        its schedule ask several times per frame)."""
+        k = int(frame_index)
+        u = self._drop_u.get(k)
+        if u is None:
+            if len(self._drop_u) > 4096:
+                self._drop_u.clear()
+            u = self._drop_u[k] = float(np.random.default_rng(np.random.SeedSequence([self.seed, 4551, k])).random())
+        return u
 
 
 def table_starts(offs: np.ndarray, n_pix: int, table_len: int = NOISE_TABLE) -> np.ndarray:
@@ -112,19 +124,27 @@ def table_starts(offs: np.ndarray, n_pix: int, table_len: int = NOISE_TABLE) -> 
 
 @kernel
 def sensor_kernel(zbuf, depth_out, color, gauss, unif, cnoise, starts, k, min_z, max_z, depth_scale,
-                  p_base, p_edge, edge_rel, p_border, border_px, add_color):  # pragma: no cover - numba
+                  p_base, p_edge, edge_rel, p_border, border_px, add_color,
+                  x0=0, y0=0, x1=-1, y1=-1):  # pragma: no cover - numba
     """zbuf (float32 z, inf = no return) -> uint16 depth with noise and drops; add the
     integer colour noise table ``cnoise`` to ``color`` in place when ``add_color``.
     Pixel p reads gauss[starts[0] + p], unif[starts[1] + p], colour channel value j
-    (flat index) cnoise[starts[2] + j] (``table_starts``)."""
+    (flat index) cnoise[starts[2] + j] (``table_starts``), so a pixel's output does not
+    depend on the region it is computed in. Region: x0 <= u < x1, y0 <= v < y1 (x1 / y1
+    = -1: the whole width / height); the depth-step rule reads ``zbuf`` one pixel around
+    it, which must hold the frame's z there."""
     h = zbuf.shape[0]
     w = zbuf.shape[1]
     inv_scale = 1.0 / depth_scale
     p_top = max(p_base, max(p_edge, p_border))
     g0 = starts[0]
     u0 = starts[1]
-    for v in range(h):
-        for u in range(w):
+    rx0 = max(x0, 0)
+    ry0 = max(y0, 0)
+    rx1 = w if x1 < 0 else min(x1, w)
+    ry1 = h if y1 < 0 else min(y1, h)
+    for v in range(ry0, ry1):
+        for u in range(rx0, rx1):
             pix = v * w + u
             z = zbuf[v, u]
             out = 0
@@ -147,12 +167,25 @@ def sensor_kernel(zbuf, depth_out, color, gauss, unif, cnoise, starts, k, min_z,
                     if q > 0 and q < 65536:
                         out = q
             depth_out[v, u] = out
-    if add_color:
+    if add_color and rx1 > rx0 and ry1 > ry0:
         flat = color.reshape(-1)
         c0 = starts[2]
-        for j in range(flat.shape[0]):
-            xi = np.int32(flat[j]) + np.int32(cnoise[c0 + j])
-            flat[j] = min(max(xi, 0), 255)
+        if rx0 == 0 and rx1 == w:  # whole rows: one contiguous span of ``flat``
+            _add_color_noise(flat, cnoise, c0, 3 * ry0 * w, 3 * ry1 * w)
+        else:
+            for v in range(ry0, ry1):  # each row's span of the region is contiguous in ``flat``
+                _add_color_noise(flat, cnoise, c0, 3 * (v * w + rx0), 3 * (v * w + rx1))
+
+
+@helper
+def _add_color_noise(flat, cnoise, c0, lo, hi):  # pragma: no cover - numba
+    """flat[lo:hi] += cnoise[c0 + lo : c0 + hi], clamped to 0..255 (on 1-D views from 0,
+    which the compiler vectorises)."""
+    sub = flat[lo:hi]
+    cn = cnoise[c0 + lo : c0 + hi]
+    for j in range(hi - lo):
+        xi = np.int32(sub[j]) + np.int32(cn[j])
+        sub[j] = min(max(xi, 0), 255)
 
 
 def sensor_numpy(zbuf: np.ndarray, color: np.ndarray, gauss: np.ndarray, unif: np.ndarray, starts: np.ndarray,
@@ -199,9 +232,9 @@ def look_at(cam_pos: np.ndarray, target: np.ndarray) -> np.ndarray:
     z = target - cam_pos
     z = z / np.linalg.norm(z)
     down = np.array([0.0, 1.0, 0.0])
-    x = np.cross(down, z)
+    x = cross3(down, z)
     x = x / np.linalg.norm(x)
-    y = np.cross(z, x)
+    y = cross3(z, x)
     return np.stack([x, y, z], axis=1)
 
 

@@ -17,6 +17,7 @@ Colours are BGR uint8 and kept below 235 so that only the wrist marker is near w
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -53,16 +54,30 @@ class Primitive:
         )
 
     def bounding_sphere(self) -> tuple[np.ndarray, float]:
+        """(centre, radius) of a sphere holding the primitive (the renderer culls with it)."""
         if self.kind == SPHERE:
             return self.p0.copy(), self.radius
         if self.kind in (CAPSULE, CYLINDER):
             c = 0.5 * (self.p0 + self.p1)
-            return c, 0.5 * float(np.linalg.norm(self.p1 - self.p0)) + self.radius
-        return self.p0.copy(), float(np.linalg.norm(self.half))
+            return c, 0.5 * _norm3(self.p1 - self.p0) + self.radius
+        return self.p0.copy(), _norm3(self.half)
+
+
+def _norm3(v: np.ndarray) -> float:
+    x, y, z = float(v[0]), float(v[1]), float(v[2])
+    return math.sqrt(x * x + y * y + z * z)
 
 
 def _v(x: float, y: float, z: float) -> np.ndarray:
     return np.array([x, y, z], dtype=np.float64)
+
+
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors (the same products and differences, so the same
+    bits) without its axis handling, which costs ~30 us a call on a small core."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def sphere(c: np.ndarray, r: float, color: tuple[int, int, int]) -> Primitive:
