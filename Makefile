@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/prosthand run --sim --trials 3 --fast --report demo-report
+	$(BIN)/prosthand run --sim --trials 8 --fast --report demo-report
 
 test: $(STAMP)
 	$(BIN)/python -m ruff check .

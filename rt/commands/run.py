@@ -171,8 +171,9 @@ def run(args: argparse.Namespace) -> int:
     s = report["summary"]
     lat = report["latency"]
     host = lat["host_frame_ms"]
+    r2 = "-" if s["r2_median"] is None else f"{s['r2_median']:.2f}"
     head = (f"{s['trials']} trial(s): {s['successes']} success(es); intent accuracy "
-            f"{_pct(s['intent_accuracy'])}; frames {lat['frames']}, ")
+            f"{_pct(s['intent_accuracy'])}; R2 median {r2}; frames {lat['frames']}, ")
     if lat["simulated_clock"]:
         summary = head + (f"clock SIMULATED (--fast): host compute per frame p50 {_ms(host['p50_ms'])} ms "
                           f"p99 {_ms(host['p99_ms'])} ms (no latency on a simulated clock)")
