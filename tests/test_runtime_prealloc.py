@@ -35,11 +35,29 @@ def test_values_shape_and_dtype() -> None:
     assert not committed(5, dtype=np.bool_).any()
 
 
+CHECK = """
+import sys
+sys.path[:0] = [{root!r}, {tests!r}]
+import numpy as np
+from rt.runtime.prealloc import committed
+from test_runtime_prealloc import _resident_mb
+n = 64 * 1024 * 1024 // 8  # 64 MB of float64
+lazy = np.zeros(n)
+eager = committed(n)
+print(_resident_mb(lazy), _resident_mb(eager))
+"""
+
+
 @pytest.mark.skipif(not SMAPS.exists(), reason="needs /proc/self/smaps (Linux)")
 def test_memory_is_resident_at_allocation_unlike_np_zeros() -> None:
-    n = 64 * 1024 * 1024 // 8  # 64 MB of float64
-    lazy = np.zeros(n)
-    eager = committed(n)
-    assert _resident_mb(lazy) < 16.0  # zero pages: not resident yet
-    assert _resident_mb(eager) > 60.0  # every page written: resident now
-    del lazy, eager
+    # in a fresh interpreter: in this one, memory earlier tests freed may be handed back
+    # already resident, which would say nothing about ``committed``
+    import subprocess
+    import sys
+
+    here = Path(__file__).resolve().parent
+    code = CHECK.format(root=str(here.parent), tests=str(here))
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.split()
+    lazy_mb, eager_mb = float(out[0]), float(out[1])
+    assert lazy_mb < 16.0  # zero pages: not resident yet
+    assert eager_mb > 60.0  # every page written: resident now
