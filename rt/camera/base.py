@@ -4,6 +4,11 @@ Conventions: colour is BGR uint8 (H, W, 3); depth is uint16 (H, W) in device uni
 ``depth_m = depth * intrinsics.depth_scale``; depth is aligned to colour, so one
 ``Intrinsics`` describes both. Coordinates are the RealSense camera frame
 (x right, y down, z forward, metres). Timestamps are seconds.
+
+IMU (the D455's motion module, where the source has one): ``Frame.imu`` holds the
+gyro and accelerometer samples that arrived since the previous frame (``ImuSamples``),
+already rotated into the colour camera's axes, on the clock of ``Frame.timestamp_s``;
+None = the source has no motion streams.
 """
 
 from __future__ import annotations
@@ -57,6 +62,24 @@ class Intrinsics:
         )
 
 
+NO_SAMPLES = np.zeros((0, 4), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class ImuSamples:
+    """Motion samples of one frame interval: ``gyro`` [n, 4] = (t_s, wx, wy, wz) in rad/s,
+    ``accel`` [m, 4] = (t_s, ax, ay, az) in m/s^2 (specific force: a camera at rest reads
+    +9.81 m/s^2 *up*, i.e. about (0, -9.81, 0) when level, y being down), both in the colour
+    camera frame (x right, y down, z forward), rows in time order, ``t_s`` on the clock of
+    ``Frame.timestamp_s``. Either may have no rows (the streams run at their own rates)."""
+
+    gyro: np.ndarray = field(default_factory=lambda: NO_SAMPLES)
+    accel: np.ndarray = field(default_factory=lambda: NO_SAMPLES)
+
+    def __len__(self) -> int:
+        return int(self.gyro.shape[0] + self.accel.shape[0])
+
+
 @dataclass
 class Frame:
     """One RGB-D frame. Arrays may be views into a source's preallocated ring:
@@ -71,6 +94,8 @@ class Frame:
     # clock of timestamp_s: RealSense "hardware_clock" | "global_time" | "system_time"
     # (live and .bag), the recorded domain for folder playback, or "host" (monotonic)
     timestamp_domain: str = "host"
+    # motion samples since the previous frame (ImuSamples); None = the source has no IMU
+    imu: ImuSamples | None = None
 
 
 class CameraSource(abc.ABC):

@@ -7,8 +7,10 @@ Layout (docs/perception.md, "Folder recording format")::
       frames.jsonl        one JSON object per frame, in order:
                           {"index", "timestamp_s", "host_time_s", "timestamp_domain",
                            "color": "color/000000.png", "depth": "depth/000000.png"}
-      color/NNNNNN.png|jpg   BGR 8-bit colour
-      depth/NNNNNN.png       16-bit single-channel depth in device units (depth_scale)
+      color/NNNNNN.png|jpg|npy   BGR 8-bit colour
+      depth/NNNNNN.png|npy       16-bit single-channel depth in device units (depth_scale)
+      imu.csv             optional: gyro and accelerometer samples (rt.camera.imu_stream);
+                          each frame gets those since the previous frame (``Frame.imu``)
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ import cv2
 import numpy as np
 
 from rt.camera.base import CameraSource, Frame, Intrinsics
+from rt.camera.imu_stream import IMU_FILE, ImuLog
 from rt.errors import CameraEndOfStream, CameraError, InputError
 
 FORMAT = "prosthand-rgbd-folder"
@@ -86,6 +89,8 @@ class FolderSource(CameraSource):
         self._entries: list[dict] | None = None
         self._pos = 0
         self._count = 0
+        self.imu: ImuLog | None = None
+        self._imu_t = -np.inf
 
     def open(self) -> None:
         if not self.path.is_dir():
@@ -97,8 +102,15 @@ class FolderSource(CameraSource):
         h, w = self.intrinsics.height, self.intrinsics.width
         self._color = np.zeros((self.ring_size, h, w, 3), np.uint8)
         self._depth = np.zeros((self.ring_size, h, w), np.uint16)
+        imu_path = self.path / IMU_FILE
+        self.imu = ImuLog.load(imu_path) if imu_path.is_file() else None
+        self._imu_t = -np.inf
         self._pos = 0
         self._count = 0
+
+    def timestamps_s(self) -> list[float]:
+        """Every frame's recorded ``timestamp_s``, in order (after ``open``)."""
+        return [float(e["timestamp_s"]) for e in self._entries or []]
 
     def __len__(self) -> int:
         return 0 if self._entries is None else len(self._entries)
@@ -110,18 +122,17 @@ class FolderSource(CameraSource):
             if not self.loop:
                 raise CameraEndOfStream(f"{self.path}: end of recording after {self._pos} frames")
             self._pos = 0
+            self._imu_t = -np.inf
         entry = self._entries[self._pos]
         self._pos += 1  # a bad frame raises once; the next read moves on
         slot = self._count % self.ring_size
         h, w = self.intrinsics.height, self.intrinsics.width
         cpath = self.path / str(entry["color"])
         dpath = self.path / str(entry["depth"])
-        color = cv2.imread(str(cpath), cv2.IMREAD_COLOR)
-        if color is None:
-            raise CameraError(f"colour image missing or unreadable: {cpath}")
-        depth = cv2.imread(str(dpath), cv2.IMREAD_UNCHANGED)
-        if depth is None:
-            raise CameraError(f"depth image missing or unreadable: {dpath}")
+        color = _read_image(cpath, cv2.IMREAD_COLOR, "colour")
+        if color.dtype != np.uint8 or color.ndim != 3:
+            raise InputError(f"{cpath}: colour must be 8-bit BGR (H, W, 3), got {color.dtype} {color.shape}")
+        depth = _read_image(dpath, cv2.IMREAD_UNCHANGED, "depth")
         if depth.dtype != np.uint16 or depth.ndim != 2:
             raise InputError(f"{dpath}: depth must be a 16-bit single-channel PNG, got {depth.dtype} {depth.shape}")
         if color.shape != (h, w, 3) or depth.shape != (h, w):
@@ -132,6 +143,11 @@ class FolderSource(CameraSource):
         np.copyto(self._color[slot], color)
         np.copyto(self._depth[slot], depth)
         self._count += 1
+        t = float(entry["timestamp_s"])
+        imu = None
+        if self.imu is not None:
+            imu = self.imu.between(self._imu_t, t)
+            self._imu_t = t
         return Frame(
             index=int(entry["index"]),
             timestamp_s=float(entry["timestamp_s"]),
@@ -140,7 +156,21 @@ class FolderSource(CameraSource):
             intrinsics=self.intrinsics,
             host_time_s=time.monotonic(),
             timestamp_domain=str(entry.get("timestamp_domain", "host")),
+            imu=imu,
         )
 
     def close(self) -> None:
         self._entries = None
+
+
+def _read_image(path: Path, flags: int, what: str) -> np.ndarray:
+    """A PNG/JPEG (cv2) or an ``.npy`` array (memory-mapped: a replay reads at memory speed)."""
+    if path.suffix == ".npy":
+        try:
+            return np.load(path, mmap_mode="r", allow_pickle=False)
+        except (OSError, ValueError) as exc:
+            raise CameraError(f"{what} array missing or unreadable: {path} ({exc})") from exc
+    img = cv2.imread(str(path), flags)
+    if img is None:
+        raise CameraError(f"{what} image missing or unreadable: {path}")
+    return img

@@ -9,17 +9,28 @@ preallocated ring of ``ring_size`` slots: a returned ``Frame`` stays valid for t
 
 pyrealsense2 is imported lazily (in ``open``), so everything else works where it is not
 installed; then ``open`` raises a ``CameraError`` that says what to install.
+
+Motion streams (the D455's IMU: gyro 200 Hz, accelerometer 63 Hz, or 100 Hz on units made
+after mid 2022; ``imu=True``, the default): a live device streams them in a second pipeline
+with a callback (librealsense delivers few motion frames through ``wait_for_frames`` beside
+video, librealsense issues #6031, #12816); a ``.bag`` that holds them plays them in the same
+pipeline, collected from every frameset. Each ``Frame.imu`` gets the samples up to the colour
+frame's timestamp that came since the previous frame, rotated into the colour camera's axes
+(the motion streams' extrinsics to colour). A device or file without motion streams gives
+``Frame.imu = None`` (``imu_status`` says why).
 """
 
 from __future__ import annotations
 
+import threading
 import time
+from collections import deque
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from rt.camera.base import CameraSource, Frame, Intrinsics
+from rt.camera.base import CameraSource, Frame, ImuSamples, Intrinsics
 from rt.errors import CameraEndOfStream, CameraError
 
 NO_DEVICE = "no RealSense device found; connect a D455 or use --sim"
@@ -30,6 +41,9 @@ INSTALL_HINT = (
 )
 MODES = {(640, 480), (848, 480)}
 FPS = {30, 60, 90}
+GYRO_HZ = 200
+ACCEL_HZ = (63, 100, 250, 200)  # first that resolves: BMI055 units 63 (62.5) Hz, later units 100 Hz
+MOTION_BUFFER = 8192  # samples kept per stream between two frames (~40 s of gyro at 200 Hz)
 
 
 def import_pyrealsense2() -> Any:
@@ -92,6 +106,7 @@ class RealSenseSource(CameraSource):
         ring_size: int = 3,
         timeout_s: float = 1.0,
         realtime: bool = False,
+        imu: bool = True,
         rs_module: Any = None,
     ) -> None:
         self.bag_path = Path(bag_path) if bag_path is not None else None
@@ -120,6 +135,16 @@ class RealSenseSource(CameraSource):
         self.device_name = ""
         self.last_frame_number = -1
         self.last_timestamp_domain = ""
+        self.imu = bool(imu)
+        self.imu_status = "off" if not imu else "not opened"
+        self._motion_pipeline: Any = None  # live: the motion streams' own pipeline
+        self._motion_in_frames = False  # playback: motion frames arrive in the framesets
+        self._motion_lock = threading.Lock()
+        self._gyro: deque = deque(maxlen=MOTION_BUFFER)
+        self._accel: deque = deque(maxlen=MOTION_BUFFER)
+        self._last_motion_t = {"gyro": -np.inf, "accel": -np.inf}
+        self._rot_gyro = np.eye(3)  # motion sensor -> colour camera axes
+        self._rot_accel = np.eye(3)
 
     @property
     def what(self) -> str:
@@ -135,10 +160,14 @@ class RealSenseSource(CameraSource):
         rs = self._rs if self._rs is not None else import_pyrealsense2()
         pipeline = rs.pipeline()
         config = rs.config()
+        motion_kinds = _motion_streams(rs) if self.imu else None
         if self.bag_path is not None:
             config.enable_device_from_file(str(self.bag_path), repeat_playback=False)
             config.enable_stream(rs.stream.depth)
             config.enable_stream(rs.stream.color)
+            if motion_kinds is not None:
+                for kind in motion_kinds:
+                    config.enable_stream(kind)
         else:
             devices = rs.context().query_devices()
             if len(devices) == 0:
@@ -153,7 +182,20 @@ class RealSenseSource(CameraSource):
             config.enable_stream(rs.stream.color, self.width, self.height, rs.format.bgr8, self.fps)
             config.enable_stream(rs.stream.depth, self.width, self.height, rs.format.z16, self.fps)
         try:
-            profile = pipeline.start(config)
+            try:
+                profile = pipeline.start(config)
+                self._motion_in_frames = self.bag_path is not None and motion_kinds is not None
+            except RuntimeError:
+                if self.bag_path is None or motion_kinds is None:
+                    raise
+                # a recording without motion streams: play colour and depth alone
+                pipeline = rs.pipeline()
+                config = rs.config()
+                config.enable_device_from_file(str(self.bag_path), repeat_playback=False)
+                config.enable_stream(rs.stream.depth)
+                config.enable_stream(rs.stream.color)
+                profile = pipeline.start(config)
+                self.imu_status = "the recording has no gyro/accel streams"
         except RuntimeError as exc:
             hint = "" if self.bag_path is not None else (
                 f"; check that the device streams colour bgr8 and depth z16 at {self.width}x{self.height}"
@@ -198,6 +240,84 @@ class RealSenseSource(CameraSource):
         self._rs_mod = rs
         self._pipeline = pipeline
         self._count = 0
+        self._gyro.clear()
+        self._accel.clear()
+        self._last_motion_t = {"gyro": -np.inf, "accel": -np.inf}
+        if self._motion_in_frames:
+            self._motion_extrinsics(profile, profile, rs)
+            self.imu_status = "from the recording"
+        elif motion_kinds is not None and self.bag_path is None:
+            self._start_motion_pipeline(rs, profile)
+
+    # ---------------------------------------------------------------- motion streams
+    def _start_motion_pipeline(self, rs: Any, video_profile: Any) -> None:
+        """Live: gyro + accelerometer in their own pipeline, samples queued by a callback."""
+        gyro, accel = _motion_streams(rs)  # type: ignore[misc]
+        last: Exception | None = None
+        for accel_hz in ACCEL_HZ:
+            mp = rs.pipeline()
+            mc = rs.config()
+            if self.serial:
+                mc.enable_device(self.serial)
+            mc.enable_stream(gyro, rs.format.motion_xyz32f, GYRO_HZ)
+            mc.enable_stream(accel, rs.format.motion_xyz32f, accel_hz)
+            try:
+                mprof = mp.start(mc, self._on_motion)
+            except RuntimeError as exc:  # this unit's accelerometer has other rates, or no IMU (D435)
+                last = exc
+                continue
+            self._motion_pipeline = mp
+            self._motion_extrinsics(mprof, video_profile, rs)
+            self.imu_status = f"live: gyro {GYRO_HZ} Hz, accel {accel_hz} Hz"
+            return
+        self.imu_status = f"no motion streams ({last})"
+
+    def _motion_extrinsics(self, motion_profile: Any, video_profile: Any, rs: Any) -> None:
+        """Rotations from the gyro's and the accelerometer's axes into the colour camera's."""
+        color = video_profile.get_stream(rs.stream.color)
+        for kind, attr in ((rs.stream.gyro, "_rot_gyro"), (rs.stream.accel, "_rot_accel")):
+            try:
+                ext = motion_profile.get_stream(kind).get_extrinsics_to(color)
+                rot = np.array(ext.rotation, dtype=np.float64).reshape(3, 3).T  # librealsense: column-major
+                if np.allclose(rot @ rot.T, np.eye(3), atol=1e-3):
+                    setattr(self, attr, rot)
+            except (RuntimeError, AttributeError, ValueError):
+                setattr(self, attr, np.eye(3))  # no extrinsics recorded: the D4xx motion axes are the camera's
+
+    def _on_motion(self, frame: Any) -> None:
+        """A motion frame (callback thread of the motion pipeline, or the reader for playback)."""
+        try:
+            mf = frame.as_motion_frame()
+            kind = mf.get_profile().stream_type()
+            d = mf.get_motion_data()
+            t = float(mf.get_timestamp()) * 1e-3
+        except RuntimeError:
+            return
+        rs = self._rs_mod if getattr(self, "_rs_mod", None) is not None else self._rs
+        name = "gyro" if kind == rs.stream.gyro else "accel" if kind == rs.stream.accel else None
+        if name is None:
+            return
+        with self._motion_lock:
+            if t <= self._last_motion_t[name]:
+                return  # the same sample again (playback framesets repeat the latest motion frame)
+            self._last_motion_t[name] = t
+            (self._gyro if name == "gyro" else self._accel).append((t, float(d.x), float(d.y), float(d.z)))
+
+    def _take_motion(self, t_frame: float) -> ImuSamples | None:
+        """The queued samples up to ``t_frame`` (s), in colour camera axes; None without motion streams."""
+        if self._motion_pipeline is None and not self._motion_in_frames:
+            return None
+        out = []
+        with self._motion_lock:
+            for q, rot in ((self._gyro, self._rot_gyro), (self._accel, self._rot_accel)):
+                rows = []
+                while q and q[0][0] <= t_frame:
+                    rows.append(q.popleft())
+                arr = np.array(rows, dtype=np.float64).reshape(-1, 4)
+                if len(arr):
+                    arr[:, 1:] = arr[:, 1:] @ rot.T
+                out.append(arr)
+        return ImuSamples(out[0], out[1])
 
     def read(self, timeout_s: float | None = None) -> Frame:
         if self._pipeline is None or self._color is None or self._depth is None:
@@ -217,6 +337,14 @@ class RealSenseSource(CameraSource):
                 raise CameraError(
                     f"{self.what}: no frame within {timeout:g} s (check the USB 3 cable/port and power)"
                 )
+            if self._motion_in_frames:
+                for f in frames:
+                    if f.is_motion_frame():
+                        self._on_motion(f)
+                if not frames.get_color_frame() or not frames.get_depth_frame():
+                    if time.monotonic() >= deadline:
+                        raise CameraError(f"{self.what}: no colour frame within {timeout:g} s")
+                    continue  # motion samples only
             aligned = self._align.process(frames)
             cf = aligned.get_color_frame()
             df = aligned.get_depth_frame()
@@ -242,23 +370,35 @@ class RealSenseSource(CameraSource):
         np.copyto(depth, np.asanyarray(df.get_data()))
         self.last_frame_number = number
         self.last_timestamp_domain = _enum_name(cf.get_frame_timestamp_domain())
+        t_frame = float(cf.get_timestamp()) * 1e-3
         frame = Frame(
             index=self._count,
-            timestamp_s=float(cf.get_timestamp()) * 1e-3,
+            timestamp_s=t_frame,
             color=color,
             depth=depth,
             intrinsics=self.intrinsics,
             host_time_s=time.monotonic(),
             timestamp_domain=self.last_timestamp_domain,
+            imu=self._take_motion(t_frame),
         )
         self._count += 1
         return frame
 
     def close(self) -> None:
-        if self._pipeline is not None:
-            try:
-                self._pipeline.stop()
-            except RuntimeError:
-                pass
+        for pipe in (self._motion_pipeline, self._pipeline):
+            if pipe is not None:
+                try:
+                    pipe.stop()
+                except RuntimeError:
+                    pass
+        self._motion_pipeline = None
+        self._motion_in_frames = False
         self._pipeline = None
         self._playback = None
+
+
+def _motion_streams(rs: Any) -> tuple[Any, Any] | None:
+    """(gyro, accel) stream kinds of this pyrealsense2, None where it has none (a mock)."""
+    gyro = getattr(rs.stream, "gyro", None)
+    accel = getattr(rs.stream, "accel", None)
+    return None if gyro is None or accel is None else (gyro, accel)

@@ -1,4 +1,9 @@
-"""Writer of folder recordings (the layout ``rt.camera.folder.FolderSource`` reads)."""
+"""Writer of folder recordings (the layout ``rt.camera.folder.FolderSource`` reads).
+
+Colour as PNG (lossless), JPEG, or ``npy`` (colour and depth as uncompressed ``.npy``
+arrays: a replay reads them at memory speed, where decoding a 640x480 PNG pair costs
+~10 ms of CPU a frame, most of a core at 90 Hz). Frames that carry IMU samples
+(``Frame.imu``) add them to ``imu.csv`` (``rt.camera.imu_stream``)."""
 
 from __future__ import annotations
 
@@ -10,6 +15,7 @@ import numpy as np
 
 from rt.camera.base import CameraSource, Frame, Intrinsics
 from rt.camera.folder import FORMAT, VERSION
+from rt.camera.imu_stream import IMU_FILE, ImuWriter
 from rt.errors import CameraEndOfStream, InputError
 
 
@@ -26,8 +32,8 @@ class FolderRecorder:
         jpeg_quality: int = 95,
         overwrite: bool = False,
     ) -> None:
-        if color_format not in ("png", "jpg"):
-            raise InputError(f"recorder color_format = {color_format!r}: must be 'png' or 'jpg'")
+        if color_format not in ("png", "jpg", "npy"):
+            raise InputError(f"recorder color_format = {color_format!r}: must be 'png', 'jpg' or 'npy'")
         self.path = Path(path)
         self.intrinsics = intrinsics
         self.color_format = color_format
@@ -35,6 +41,7 @@ class FolderRecorder:
         self.overwrite = bool(overwrite)
         self.count = 0
         self._index_file = None
+        self._imu: ImuWriter | None = None
 
     def open(self) -> None:
         if self.path.exists() and not self.path.is_dir():
@@ -46,6 +53,7 @@ class FolderRecorder:
         meta = {"format": FORMAT, "version": VERSION, **self.intrinsics.to_dict()}
         (self.path / "intrinsics.json").write_text(json.dumps(meta, indent=2) + "\n")
         self._index_file = open(self.path / "frames.jsonl", "w")  # noqa: SIM115 - closed in close()
+        self._imu = ImuWriter(self.path / IMU_FILE)
         self.count = 0
 
     def write(self, frame: Frame) -> None:
@@ -58,12 +66,21 @@ class FolderRecorder:
             raise InputError(f"recorder {self.path}: depth must be uint16 ({h}, {w}), got {frame.depth.dtype} {frame.depth.shape}")
         name = f"{self.count:06d}"
         cname = f"color/{name}.{self.color_format}"
-        dname = f"depth/{name}.png"
-        params = [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality] if self.color_format == "jpg" else []
-        if not cv2.imwrite(str(self.path / cname), frame.color, params):
-            raise InputError(f"cannot write {self.path / cname}")
-        if not cv2.imwrite(str(self.path / dname), frame.depth):
-            raise InputError(f"cannot write {self.path / dname}")
+        dname = f"depth/{name}.{'npy' if self.color_format == 'npy' else 'png'}"
+        if self.color_format == "npy":
+            try:
+                np.save(self.path / cname, np.ascontiguousarray(frame.color))
+                np.save(self.path / dname, np.ascontiguousarray(frame.depth))
+            except OSError as exc:
+                raise InputError(f"cannot write {self.path / cname}: {exc}") from exc
+        else:
+            params = [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality] if self.color_format == "jpg" else []
+            if not cv2.imwrite(str(self.path / cname), frame.color, params):
+                raise InputError(f"cannot write {self.path / cname}")
+            if not cv2.imwrite(str(self.path / dname), frame.depth):
+                raise InputError(f"cannot write {self.path / dname}")
+        if frame.imu is not None and self._imu is not None:
+            self._imu.write(frame.imu)
         entry = {
             "index": int(frame.index),
             "timestamp_s": float(frame.timestamp_s),
@@ -77,6 +94,9 @@ class FolderRecorder:
         self.count += 1
 
     def close(self) -> None:
+        if self._imu is not None:
+            self._imu.close()
+            self._imu = None
         if self._index_file is not None:
             self._index_file.close()
             self._index_file = None

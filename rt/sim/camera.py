@@ -55,12 +55,14 @@ class SimCamera(CameraSource):
         self.period_ns = round(1e9 / self.fps)
         self._t0_ns: int | None = None
         self._last = -1
+        self._last_t = float("-inf")  # capture time of the last delivered frame (its IMU interval starts there)
         self.skipped_frames = 0
         self.frames_delivered = 0
 
     def open(self) -> None:
         self._t0_ns = self.clock.now_ns()
         self._last = -1
+        self._last_t = float("-inf")
 
     def close(self) -> None:
         self._t0_ns = None
@@ -113,6 +115,8 @@ class SimCamera(CameraSource):
         self._last = k
         t_s = (t_k - self._t0_ns) * 1e-9
         color, depth = self.world.render(t_s, k)
+        imu = self.world.imu_between(self._last_t, t_s)  # the D455's motion samples since the last frame
+        self._last_t = t_s
         self.frames_delivered += 1
         return Frame(index=k, timestamp_s=t_s, color=color, depth=depth, intrinsics=self.intrinsics,
-                     host_time_s=self.clock.now_ns() * 1e-9)
+                     host_time_s=self.clock.now_ns() * 1e-9, imu=imu)

@@ -24,12 +24,13 @@ from rt.sim.d455 import (
     NoiseTables,
     SensorModel,
     d455_intrinsics,
-    look_at,
     sensor_kernel,
     table_starts,
 )
+from rt.sim.head import HeadMotion, HeadParams
+from rt.sim.imu import ImuParams, SimImu
 from rt.sim.objects import CLASSES, approach_frame, grip_point_local, object_size
-from rt.sim.reach import ReachParams, ReachPlan, min_jerk, plan_reach
+from rt.sim.reach import ReachParams, ReachPlan, plan_reach
 from rt.sim.render import MAX_OBJECTS, STAT_COLS, SceneRenderer
 
 try:  # the intent room's type (same fields)
@@ -45,6 +46,7 @@ except ImportError:  # pragma: no cover - only while the intent room is absent
 
 
 SEMI_FIST_RAD = np.radians([30.0, 30.0, 30.0, 30.0, 10.0, 30.0])
+DEFAULT_IMU = ImuParams()  # the D455's BMI055 (rt.sim.imu); SimWorld(imu=None): a camera without motion streams
 VISIBILITY_FRAMES = 256  # renders whose per-object visibility is kept for the detector stage
 REST_H = np.array([-0.15, 0.0, 1.0])
 REST_N = np.array([-0.35, 0.94, 0.0])
@@ -115,7 +117,8 @@ class SimWorld:
 
     def __init__(self, seed: int = 0, layout: str = "multi", spacing_m: float | None = None,
                  camera_width: int = 640, head_turn_gain: float = 0.35, sensor: SensorModel | None = None,
-                 reach: ReachParams | None = None, hold_s: float = 1.5, min_hold_force_n: float = 1.0) -> None:
+                 reach: ReachParams | None = None, hold_s: float = 1.5, min_hold_force_n: float = 1.0,
+                 head: HeadParams | None = None, imu: ImuParams | None = DEFAULT_IMU) -> None:
         if layout not in ("multi", "single"):
             raise ValueError(f"layout must be 'multi' or 'single', got {layout!r}")
         if spacing_m is not None and not 0.10 <= spacing_m <= 0.60:
@@ -124,6 +127,10 @@ class SimWorld:
         self.layout = layout
         self.spacing_m = spacing_m
         self.head_turn_gain = float(head_turn_gain)
+        # head motion (rt.sim.head; ``head`` None: the gaze turn with head_turn_gain) and the
+        # D455's IMU (rt.sim.imu; None: the camera has no motion streams)
+        self.head = HeadMotion(head if head is not None else HeadParams(turn_gain=self.head_turn_gain), self.seed)
+        self.imu = SimImu(imu, self.seed) if imu is not None else None
         self.intrinsics = d455_intrinsics(camera_width, 480)
         self.sensor = sensor or SensorModel.for_width(camera_width)
         self.reach_params = reach or ReachParams()
@@ -164,7 +171,8 @@ class SimWorld:
                                      frame_drop_p=float(sim.frame_drop_p))
         return cls(seed=int(sim.seed if seed is None else seed), layout=sim.layout if layout is None else layout,
                    spacing_m=float(sim.spacing_m) or None, camera_width=width, head_turn_gain=float(sim.head_turn_gain),
-                   sensor=sensor, hold_s=float(sim.hold_s), min_hold_force_n=float(sim.min_hold_force_n))
+                   sensor=sensor, hold_s=float(sim.hold_s), min_hold_force_n=float(sim.min_hold_force_n),
+                   head=HeadParams.from_config(sim), imu=ImuParams.from_config(sim) if bool(sim.imu) else None)
 
     # ------------------------------------------------------------------ trials
 
@@ -244,15 +252,25 @@ class SimWorld:
         return self._t().plan.position(self._local(t))
 
     def camera_pose_at(self, t: float) -> CameraPose:
-        """Head pose: the gaze point moves from the rest point toward the intended
-        object (gain ``head_turn_gain``) on a min-jerk profile that starts 0.15 s
-        before the reach and lasts 0.8 s (gaze leads the hand)."""
+        """Head pose (``rt.sim.head``, ``[sim] head_motion``): by default the gaze point moves
+        from the rest point toward the intended object (gain ``head_turn_gain``) on a
+        min-jerk profile that starts 0.15 s before the reach and lasts 0.8 s (gaze leads
+        the hand)."""
         tr = self._t()
-        tl = self._local(t)
-        s, _, _ = min_jerk((tl - (tr.plan.onset_s - 0.15)) / 0.8)
-        goal = tr.intended.centre_world()
-        gaze = scene.REST_GAZE + self.head_turn_gain * s * (goal - scene.REST_GAZE)
-        return CameraPose(look_at(scene.CAMERA_POS, gaze), scene.CAMERA_POS.copy())
+        rot, pos = self.head.pose(self._local(t), tr.plan.onset_s, tr.plan.duration_s, tr.intended.centre_world(),
+                                  tr.spec.index, self._trial_serial)
+        return CameraPose(rot, pos)
+
+    def imu_between(self, t0: float, t1: float):  # noqa: ANN201 - rt.camera.base.ImuSamples | None
+        """The IMU samples (``rt.sim.imu``) with t0 < t <= t1 (session time), or None without an IMU."""
+        if self.imu is None or self._trial is None:
+            return None
+
+        def pose_at(t: float) -> tuple[np.ndarray, np.ndarray]:
+            pose = self.camera_pose_at(t)
+            return pose.rot_wc, pose.pos
+
+        return self.imu.samples(pose_at, t0, t1)
 
     def wrist_at(self, t: float) -> np.ndarray:
         """Wrist joint centre in the current camera frame (m)."""
