@@ -89,6 +89,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "fps": Key(int, 30, "camera frame rate", _choice(30, 60, 90)),
         "serial": Key(str, "", "RealSense serial number; empty = first device"),
         "timeout_s": Key(NUM, 1.0, "frame wait timeout (s)", _range(0.01, 10.0)),
+        "imu": Key(bool, True, "read the camera's motion streams (D455 gyro + accelerometer; folder recordings: "
+                   "imu.csv) and track the head's orientation from them (rt.perception.head_motion)"),
+        "head_compensation": Key(bool, True, "keep the wrist and the objects in a gravity-aligned frame compensated for "
+                                 "head rotation (needs camera.imu and a source with motion streams; else the camera "
+                                 "frame, with the box tracker between detections)"),
     },
     "models": {
         "detector": Key(str, "detector_int8", "manifest name or .onnx path of the object detector: detector_int8 "
@@ -111,6 +116,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                     "start and loaded later (skips graph optimisation); auto = "
                                     "$XDG_CACHE_HOME/prosthand/ort; empty = optimise at every start"),
         "detector_rate_hz": Key(NUM, 5.0, "object detector worker rate", _range(0.1, 90.0)),
+        "detector_tracker": Key(bool, True, "feed a box tracker (rt.perception.box_tracker) with every detector result; "
+                                "in the camera frame (no head compensation) the loop uses its predictions between "
+                                "detector results"),
     },
     "hand": {
         "port": Key(str, "", "serial device (or CAN channel) of the hand; empty = none configured"),
@@ -137,6 +145,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "max_consecutive_misses": Key(int, 5, "safe stop after this many consecutive misses", _range(1, 1000)),
         "gc_freeze": Key(bool, True, "gc.freeze() after start-up and collect in idle slack"),
         "cpu_affinity": Key(list, [], "CPU ids to pin the process to; empty = leave"),
+        "thread_cpus": Key(list, [], "CPU ids to pin the loop thread alone to (after the camera, detector and hand "
+                           "threads started); with models.detector_cpus on another core the loop keeps a core to "
+                           "itself; empty = leave", _cpu_ids),
         "sched_fifo": Key(bool, False, "request SCHED_FIFO (needs CAP_SYS_NICE)"),
         "sched_priority": Key(int, 10, "SCHED_FIFO priority", _range(1, 99)),
         "recover_frames": Key(int, 3, "on-time frames that end a degrade step (skip optional / hold)", _range(1, 1000)),

@@ -91,7 +91,47 @@ def _hand_latency_s(rig) -> tuple:
         rig.close()
 
 
+def _yaw_deg(rig, when: str = "glance") -> float:
+    """The camera's viewing yaw (deg) in trial 0: at the look-around glance's peak, or at 0.5 s."""
+    from rt.sim.d455 import yaw_pitch_of
+
+    spec = rig.world.new_trial(0, 0.0)
+    hp = rig.world.head.params
+    t = spec.onset_s + hp.look_at * spec.reach_duration_s + hp.look_s / 2 if when == "glance" else 0.5
+    return math.degrees(yaw_pitch_of(rig.world.camera_pose_at(t).rot_wc[:, 2])[0])
+
+
+def _camera_pos_at_end(rig) -> np.ndarray:
+    spec = rig.world.new_trial(0, 0.0)
+    return rig.world.camera_pose_at(spec.end_s).pos
+
+
+def _imu_counts(rig) -> tuple:
+    rig.world.new_trial(0, 0.0)
+    imu = rig.world.imu_between(0.0, 1.0)
+    return None if imu is None else (len(imu.gyro), len(imu.accel))
+
+
+def _gyro_at_rest(rig) -> tuple[float, float]:
+    """(sample std, |mean|) of the gyro's x axis over the first 0.3 s (the head is still)."""
+    rig.world.new_trial(0, 0.0)
+    g = rig.world.imu_between(0.0, 0.3).gyro[:, 1]
+    return float(np.std(g)), float(abs(np.mean(g)))
+
+
 SIM_ROWS: list[tuple[str, Any, Callable[[Any], Any], Callable[[Any, Any], bool]]] = [
+    ("head_motion", "look_around", _yaw_deg, lambda new, old: abs(new - old) > 10.0),
+    ("head_look_deg", 35.0, lambda rig: rig.world.head.params.look_deg, lambda new, old: new == 35.0 != old),
+    ("head_look_pitch_deg", -3.0, lambda rig: rig.world.head.params.look_pitch_deg, lambda new, old: new == -3.0 != old),
+    ("head_look_s", 2.0, lambda rig: rig.world.head.params.look_s, lambda new, old: new == 2.0 != old),
+    ("head_look_at", 0.6, lambda rig: rig.world.head.params.look_at, lambda new, old: new == 0.6 != old),
+    ("head_sway_deg", 3.0, lambda rig: _yaw_deg(rig, "start"), lambda new, old: abs(new - old) > 0.05),
+    ("head_pivot_m", 0.12, _camera_pos_at_end, lambda new, old: 0.005 < float(np.linalg.norm(new - old)) < 0.1),
+    ("imu", False, _imu_counts, lambda new, old: new is None and old is not None),
+    ("imu_gyro_hz", 400.0, _imu_counts, lambda new, old: new[0] == 400 and old[0] == 200),
+    ("imu_accel_hz", 250.0, _imu_counts, lambda new, old: new[1] == 250 and old[1] in (62, 63)),
+    ("imu_noise_scale", 0.0, _gyro_at_rest, lambda new, old: new[0] < 1e-9 < old[0]),
+    ("imu_bias_scale", 0.0, _gyro_at_rest, lambda new, old: new[1] < 0.002 < old[1]),
     ("trials", 7, lambda rig: rig.default_trials, lambda new, old: new == 7),
     ("seed", 11, lambda rig: rig.world.new_trial(0, 0.0).intended_class + str(rig.world.seed),
      lambda new, old: new != old and new.endswith("11")),
@@ -161,6 +201,9 @@ PIPELINE_ROWS: list[tuple[str, str, Any, Callable[[Pipeline], Any]]] = [
     ("hand", "id", 7, lambda p: p.rig.link.model.hand_id == 7),
     ("hand", "protocol", "modbus", lambda p: p.rig.link.server.protocol == "modbus"),
     ("hand", "speed", 700, lambda p: p.controller.closing.fast == 700 and set(p.full_speed) == {700}),
+    ("camera", "imu", False, lambda p: p.head is None and p.grabber.head is None and not p.tframe.compensate),
+    ("camera", "head_compensation", False, lambda p: p.head is not None and not p.tframe.compensate),
+    ("models", "detector_tracker", False, lambda p: p.tframe.tracker is None and p.rig.path.tracker is None),
 ]
 
 

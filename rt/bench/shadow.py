@@ -51,7 +51,7 @@ class ShadowIntent(PipelineListener):
             e = est.update(t, snap.wrist)
             if e.committed is not None and self._commit[m] is None:
                 obj = pipe.ids.get(e.committed)
-                correct = None if obj is None else pipe.rig.is_intended(obj.xyz, snap.frame_time_ns)
+                correct = None if obj is None else pipe.rig.is_intended(pipe.tframe.to_camera(obj.xyz), snap.frame_time_ns)
                 self._commit[m] = (pipe.ids.class_of(e.committed), snap.frame_time_ns, correct)
 
     def on_trial_end(self, pipe: Any, record: Any) -> None:

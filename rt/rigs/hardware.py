@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 from rt.camera.base import Frame
+from rt.perception.tracking_frame import SharedTracker
 from rt.rigs.base import FoundObject, GraspVerdict, Rig, RigInfo
 from rt.runtime.clock import MonotonicClock
 
@@ -87,7 +88,7 @@ class HardwareRig(Rig):
             self.link = HandLink.configured(self.cfg.hand, self.angle_map, source=self.cfg.source)
         self.hand = self.link.hand
         self.detector = Detector.from_config(self.cfg.models)
-        self.path = DetectorPath(self.detector, ObjectEstimator())
+        self.path = DetectorPath(self.detector, ObjectEstimator(), tracker=_tracker(self.cfg))
         self.camera.open()
 
     def describe(self) -> RigInfo:
@@ -150,3 +151,8 @@ class HardwareRig(Rig):
 
         ok, why = grasp_success_forces(decided, feedback.forces_n, float(self.cfg.control.success_min_force_n))
         return GraspVerdict(bool(ok), why + " (judged from the hand's forces)")
+
+
+def _tracker(cfg: Any) -> SharedTracker | None:
+    """The box tracker the detector path feeds (``models.detector_tracker``), shared with the loop."""
+    return SharedTracker() if bool(cfg.models.detector_tracker) else None

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from rt.camera.base import Frame
+from rt.perception.tracking_frame import SharedTracker
 from rt.rigs.base import FoundObject, GraspVerdict, Rig, RigInfo, TrialScene
 from rt.runtime.clock import MonotonicClock, SimClock
 from rt.runtime.hand_io import HandFeedback
@@ -104,7 +105,7 @@ class SilRig(Rig):
         self.angle_map = AngleMap.load(cfg.hand.calibration or None)
         self.sim_detector = SimDetector.from_config(self.world, cfg)
         # the detector stage's boxes -> the real object estimator on the rendered depth
-        self.path = DetectorPath(self._sim_detections, ObjectEstimator())
+        self.path = DetectorPath(self._sim_detections, ObjectEstimator(), tracker=_tracker(cfg))
         self.lock = threading.RLock()
         self.link: Any = None
         self.hand: Any = None
@@ -288,3 +289,8 @@ class SilRig(Rig):
         if self.spec is not None:
             return min(max_trial_s, float(self.spec.end_s) + 4.0)
         return max_trial_s
+
+
+def _tracker(cfg: Any) -> SharedTracker | None:
+    """The box tracker the detector path feeds (``models.detector_tracker``), shared with the loop."""
+    return SharedTracker() if bool(cfg.models.detector_tracker) else None

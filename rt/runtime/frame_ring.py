@@ -29,6 +29,10 @@ class FrameRing:
         self.stamp_s = np.zeros(capacity, dtype=np.float64)  # the source's own timestamp_s
         self.arrival_ns = np.zeros(capacity, dtype=np.int64)  # when it entered the ring
         self.seq = np.full(capacity, -1, dtype=np.int64)  # publish sequence number
+        # head orientation at the frame's capture time (camera -> tracking frame,
+        # rt.perception.head_motion), rot_ok False where the source gave none (no IMU)
+        self.rot = np.zeros((capacity, 3, 3), dtype=np.float64)
+        self.rot_ok = np.zeros(capacity, dtype=bool)
         self.intrinsics: Intrinsics | None = None
         self._pins = np.zeros(capacity, dtype=np.int64)
         self._latest = -1
@@ -50,8 +54,9 @@ class FrameRing:
                 return slot
         raise RuntimeError("frame ring: no free slot (too many readers hold frames)")
 
-    def put(self, frame: Frame, t_ns: int, arrival_ns: int) -> int:
-        """Copy ``frame`` into a free slot and publish it; returns its sequence number."""
+    def put(self, frame: Frame, t_ns: int, arrival_ns: int, rot: np.ndarray | None = None) -> int:
+        """Copy ``frame`` into a free slot and publish it; returns its sequence number.
+        ``rot``: the head orientation at its capture time (None: unknown)."""
         if frame.color.shape != (self.height, self.width, 3) or frame.depth.shape != (self.height, self.width):
             raise ValueError(
                 f"frame of shape colour {frame.color.shape} depth {frame.depth.shape} does not fit "
@@ -62,6 +67,9 @@ class FrameRing:
             self._pins[slot] += 1  # held by the writer while copying
         np.copyto(self.color[slot], frame.color)
         np.copyto(self.depth[slot], frame.depth)
+        if rot is not None:
+            self.rot[slot] = rot
+        self.rot_ok[slot] = rot is not None
         with self._cond:
             self._pins[slot] -= 1
             self.index[slot] = frame.index

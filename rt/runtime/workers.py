@@ -87,8 +87,13 @@ class CameraGrabber:
         events: EventLog | None = None,
         timeout_s: float = 1.0,
         lock: threading.RLock | None = None,
+        head: Any = None,
     ) -> None:
         self.camera = camera
+        # the head orientation from the frames' IMU samples (rt.perception.head_motion.HeadOrientation;
+        # None: not tracked): updated with every frame read, in read order, stored in its ring slot
+        self.head = head
+        self.imu_frames = 0  # frames that came with IMU samples
         self.lock = lock if lock is not None else threading.RLock()
         self.schedule: FrameSchedule = schedule if schedule is not None else ArrivalSchedule()
         self.late_frames = 0  # frames published after their publish time (render too slow)
@@ -140,8 +145,15 @@ class CameraGrabber:
                     self.late_frames += 1
                 else:
                     self.clock.sleep_until_ns(due)
+        rot = None
+        head = self.head
+        if head is not None:
+            if frame.imu is not None:
+                self.imu_frames += 1
+            if head.update(frame.imu, frame.timestamp_s):
+                rot = head.R
         arrival = self.clock.now_ns()
-        self.ring.put(frame, sched.capture_time_ns(frame, arrival), arrival)
+        self.ring.put(frame, sched.capture_time_ns(frame, arrival), arrival, rot)
         self.frames += 1
         return True
 
@@ -187,6 +199,7 @@ class DetectorResult:
     frame_time_ns: int
     done_ns: int
     value: Any
+    rot: np.ndarray | None = None  # head orientation of its frame (camera -> tracking frame), None: unknown
 
 
 class DetectorWorker:
@@ -223,6 +236,7 @@ class DetectorWorker:
         self.first_run_ns: int | None = None
         self.last_run_ns: int | None = None
         self.cost_ns = committed(log_capacity, dtype=np.int64)  # wall time per run
+        self.cpu_ns = committed(log_capacity, dtype=np.int64)  # CPU time of the detector thread per run
         self.log_capacity = log_capacity
         # gate: while it returns False the thread does not run (cold start: the detector
         # path still compiles in the warm-up children); ``ready`` once it returned True
@@ -240,10 +254,12 @@ class DetectorWorker:
         if slot < 0:
             return False
         w0 = time.perf_counter_ns()
+        c0 = time.thread_time_ns()
         try:
             frame = self.ring.frame(slot)
             frame_seq = int(self.ring.seq[slot])
             frame_time = int(self.ring.t_ns[slot])
+            rot = self.ring.rot[slot].copy() if self.ring.rot_ok[slot] else None
             try:
                 value = self.fn(frame)
             except (ProsthandError, ValueError, RuntimeError) as exc:
@@ -256,8 +272,9 @@ class DetectorWorker:
         done = self.clock.now_ns()
         self._last_frame_seq = frame_seq
         with self._lock:
-            self._latest = DetectorResult(self.runs, frame_seq, frame_time, done, value)
+            self._latest = DetectorResult(self.runs, frame_seq, frame_time, done, value, rot)
         self.cost_ns[self.runs % self.log_capacity] = time.perf_counter_ns() - w0
+        self.cpu_ns[self.runs % self.log_capacity] = time.thread_time_ns() - c0
         self.runs += 1
         if self.first_run_ns is None:
             self.first_run_ns = done
@@ -341,3 +358,9 @@ class DetectorWorker:
     def cost_ms(self) -> np.ndarray:
         n = min(self.runs, self.log_capacity)
         return self.cost_ns[:n] * 1e-6
+
+    def cpu_ms(self) -> np.ndarray:
+        """CPU time of the detector thread per run (ms): what a run costs, whatever else the
+        machine runs (``cost_ms`` is wall time)."""
+        n = min(self.runs, self.log_capacity)
+        return self.cpu_ns[:n] * 1e-6

@@ -37,6 +37,8 @@ import numpy as np
 from rt.config import Config
 from rt.errors import ConfigError, ProsthandError
 from rt.intent.base import SceneObject
+from rt.perception.head_motion import HeadOrientation
+from rt.perception.tracking_frame import SharedTracker, TrackingFrame
 from rt.rigs.base import Rig
 from rt.runtime.deadline import DeadlineMonitor, Level
 from rt.runtime.events import EventLog
@@ -52,6 +54,12 @@ from rt.session.trial import STATE_CODES, ObjectIds, Trace, TrialFlow, TrialReco
 STAGES_RT = ("acquire", "objects", "marker", "intent", "control", "command", "trial", "telemetry")
 STAGES_LOCKSTEP = ("acquire", "objects", "marker", "intent", "control", "command", "hand", "trial", "telemetry")
 OPTIONAL_STAGES = ("telemetry", "notify")
+
+
+def shared_tracker(rig: Rig) -> SharedTracker | None:
+    """The box tracker the rig's detector path feeds (``DetectorPath(tracker=SharedTracker)``), if any."""
+    tr = getattr(getattr(rig, "path", None), "tracker", None)
+    return tr if isinstance(tr, SharedTracker) else None
 
 
 class Pipeline:
@@ -77,8 +85,13 @@ class Pipeline:
         self.lead_ns = int(rig.lead_ns)
         intr = self.camera.intrinsics
         self.ring = FrameRing(4, intr.height, intr.width)
+        # head motion (docs/perception.md, "Head motion"): the IMU orientation per frame, and the
+        # frame the wrist and objects are kept in (gravity-aligned when the frames have it)
+        self.head = HeadOrientation() if bool(cfg.camera.imu) else None
+        self.tframe = TrackingFrame(bool(cfg.camera.head_compensation) and self.head is not None,
+                                    tracker=shared_tracker(rig))
         self.grabber = CameraGrabber(self.camera, self.ring, clock, rig, events, timeout_s=float(cfg.camera.timeout_s),
-                                     lock=rig.lock)
+                                     lock=rig.lock, head=self.head)
         self.detector = DetectorWorker(rig.detect, self.ring, clock, float(cfg.models.detector_rate_hz), events,
                                        lockstep=self.lockstep, thread_init=rig.detector_thread_init)
         period = int(round(1e9 / rate_hz))
@@ -156,6 +169,8 @@ class Pipeline:
         self.detector_frames_seen = 0
         self._intent_objects = 0
         self.detector_path: Any = None  # rt.runtime.warmup.DeferredDetectorPath while a cold start compiles it
+        self.loop_thread_pin = "off"
+        self.cpu = CpuAccount()
 
     # ------------------------------------------------------------------ lifecycle
     def warm_up(self, children: list | None = None) -> float:
@@ -233,8 +248,13 @@ class Pipeline:
         if not self.lockstep:
             self.grabber.start()
             self.detector.start()
+            # the loop (this thread) on its own core, after the other threads started (a new
+            # thread inherits its creator's CPUs): ``loop.thread_cpus``
+            self.loop_thread_pin = pin_loop_thread(self.cfg.loop.thread_cpus)
+        self.cpu.start()
 
     def stop_threads(self) -> None:
+        self.cpu.stop(self.loop.frames, self.detector.runs)
         self.detector.stop()
         self.grabber.stop()
         self.hand_io.stop()
@@ -279,6 +299,9 @@ class Pipeline:
         self.det_seen = -1
         self.est = None
         self.trace.reset()
+        if self.head is not None:
+            self.head.reset()  # the tracking frame: gravity with the yaw of this trial's start
+        self.tframe.new_scene()
 
     # ------------------------------------------------------------------ stages
     def _st_acquire(self, ctx: Any) -> None:
@@ -300,6 +323,7 @@ class Pipeline:
         self.last_seq = int(self.ring.seq[slot])
         self.frame_ns = int(self.ring.t_ns[slot])
         self.frame = self.ring.frame(slot)
+        self.tframe.set_frame(self.ring.rot[slot], bool(self.ring.rot_ok[slot]))
 
     def _st_objects(self, ctx: Any) -> None:
         if self.lockstep:
@@ -307,6 +331,10 @@ class Pipeline:
         res = self.detector.latest()
         phase = self.trials.phase
         if res is None or res.seq == self.det_seen or res.frame_seq <= self.min_seq or phase == "warming":
+            if self.have_frame and phase not in ("warming", "wait_objects") and \
+                    self.tframe.predict(self.frame.timestamp_s, self.ids.table):
+                # between detector results (camera frame): the box tracker's positions, now
+                self.controller.update_objects(self.ids.known, self.now_s())
             return
         self.det_seen = res.seq
         self.detector_frames_seen += 1
@@ -314,8 +342,13 @@ class Pipeline:
         if listeners:
             listeners.on_detections(self, res)
         n_known = len(self.ids.known)
-        if not self.ids.assign(res.value):
+        found = self.tframe.found(res)  # into the tracking frame
+        if found is None:
             return
+        assigned = self.ids.assign(found)
+        if not assigned:
+            return
+        self.tframe.assigned(found, assigned)
         known = self.ids.known
         if phase == "wait_objects":
             self.intent.reset(known)
@@ -348,10 +381,9 @@ class Pipeline:
         if not self.have_frame:
             return
         w = self.tracker.update(self.frame)
-        if w is None:
+        if w is None or not self.tframe.wrist(w, self.wrist):  # into the tracking frame
             self.wrist_ok = False
             return
-        self.wrist[:] = w
         self.wrist_ok = True
         if self.trials.phase == "reach":
             self.trials.wrist_seen(self.wrist, self.frame_ns)
@@ -489,3 +521,56 @@ class Pipeline:
         snap.target_class = self.ids.class_of(snap.target_id)
         snap.phase = self.trials.phase
         self.listeners.on_frame(self, snap)
+
+
+def pin_loop_thread(cpus: list) -> str:
+    """Pin the calling (loop) thread to ``cpus`` (``loop.thread_cpus``); what happened, for the report."""
+    if not cpus:
+        return "off"
+    from rt.perception.affinity import pin_current_thread
+
+    try:
+        return f"pinned to {sorted(int(c) for c in cpus)}" if pin_current_thread(cpus) else "not supported"
+    except (ValueError, OSError) as exc:
+        return f"failed: {exc}"
+
+
+class CpuAccount:
+    """Process and loop-thread CPU time between ``start`` and ``stop`` (report.json ``cpu``):
+    what the session costs the machine per frame, little changed by other processes' load
+    (wall-clock latencies are)."""
+
+    def __init__(self) -> None:
+        self._t0: tuple[float, float, float] | None = None
+        self.summary: dict[str, Any] = {}
+
+    def start(self) -> None:
+        import os
+
+        tm = os.times()
+        self._t0 = (tm.user + tm.system, time.thread_time(), time.monotonic())
+
+    def stop(self, frames: int, detector_runs: int) -> None:
+        import os
+
+        if self._t0 is None:
+            return
+        tm = os.times()
+        proc = tm.user + tm.system - self._t0[0]
+        loop = time.thread_time() - self._t0[1]
+        wall = time.monotonic() - self._t0[2]
+        try:
+            load = [round(x, 2) for x in os.getloadavg()]
+        except OSError:
+            load = None
+        self.summary = {
+            "process_cpu_s": round(proc, 3),
+            "wall_s": round(wall, 3),
+            "process_cpu_cores": round(proc / wall, 3) if wall > 0 else None,
+            "frames": int(frames),
+            "process_cpu_ms_per_frame": round(proc * 1e3 / frames, 3) if frames else None,
+            "loop_thread_cpu_ms_per_frame": round(loop * 1e3 / frames, 3) if frames else None,
+            "detector_runs": int(detector_runs),
+            "load_avg_at_end": load,
+        }
+        self._t0 = None

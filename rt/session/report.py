@@ -133,6 +133,7 @@ def build_report(session: Session, pipe: Pipeline | None, jitter: dict, selftest
         "rate_hz_config": float(session.cfg.models.detector_rate_hz),
         "rate_hz_achieved": None if rate is None else round(rate, 3),
         "cost_ms": percentiles(det.cost_ms()),
+        "cpu_ms": percentiles(det.cpu_ms()),  # the detector thread's CPU time per run
         "thread_init": det.thread_init_result,
     }
     opts = session.opts
@@ -168,7 +169,11 @@ def build_report(session: Session, pipe: Pipeline | None, jitter: dict, selftest
         "detector": detector,
         "degrade": mon.summary(),
         "jitter": {**jitter, "hand_thread_sched_fifo": pipe.hand_io.thread_init_result or "off",
-                   "idle_gc": pipe.gc.summary()},
+                   "loop_thread_cpus": pipe.loop_thread_pin, "idle_gc": pipe.gc.summary()},
+        "cpu": pipe.cpu.summary,
+        "head": {**pipe.tframe.describe(), "imu": pipe.head is not None, "imu_frames": pipe.grabber.imu_frames,
+                 "gyro_bias_deg_s": None if pipe.head is None else [round(float(np.degrees(b)), 3) for b in pipe.head.bias],
+                 "imu_samples": None if pipe.head is None else pipe.head.samples},
         "selftest": selftest.to_dict(),
         "startup": startup,
         "stopped_reason": session.stopped_reason,

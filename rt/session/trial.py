@@ -93,6 +93,11 @@ class ObjectIds:
     def get(self, oid: str | None) -> SceneObject | None:
         return None if oid is None else self._known.get(oid)
 
+    @property
+    def table(self) -> dict[str, SceneObject]:
+        """The live id -> object table (the pipeline moves tracked objects between detector results)."""
+        return self._known
+
     def class_of(self, oid: str | None) -> str | None:
         if oid is None:
             return None
@@ -283,7 +288,7 @@ class TrialFlow:
             target = ev.detail.get("target")
             tr.decided = p.ids.class_of(target)
             obj = p.ids.get(target)
-            tr.intent_correct = None if obj is None else p.rig.is_intended(obj.xyz, p.frame_ns)
+            tr.intent_correct = None if obj is None else p.rig.is_intended(p.tframe.to_camera(obj.xyz), p.frame_ns)
             self._commit_frame_t = p.frame_time_s()
             self._commit_frame_ns = p.frame_ns
             if self.scene is None and tr.object is None:
