@@ -47,13 +47,13 @@ def test_estimator_child_covers_both_paths_and_leaves_the_shape_kernel(monkeypat
 
 
 def test_no_children_with_a_warm_cache(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(warmup, "cache_is_cold", lambda: False)
+    monkeypatch.setattr(warmup, "cache_is_cold", lambda dispatchers=None: False)
     assert warmup.start_background_warmup() == []
     warmup.wait_for([])  # nothing to wait for
 
 
 def test_every_job_is_a_known_child() -> None:
-    assert set(warmup.JOBS) == {"estimator", "shape"}
+    assert set(warmup.JOBS) == {"estimator", "shape", "loop-blob", "loop-depth"}
     assert all(callable(fn) for fn in warmup.JOBS.values())
 
 
@@ -125,8 +125,11 @@ def test_cold_start_forks_renderer_and_detector_children(monkeypatch: pytest.Mon
     assert [c.job for c in render] == ["render-raycast", "render-frame"]
     assert [c.job for c in detector] == ["estimator", "shape"]
     made.clear()
-    warmup.start_background_warmup(sil_camera_width=None)  # a real session: no renderer
-    assert [j for j, _ in made] == ["estimator", "shape"]
+    children = warmup.start_background_warmup(sil_camera_width=None)  # a real session: no renderer
+    assert made == [("loop-blob", 0), ("loop-depth", 0), ("estimator", warmup.NICE), ("shape", warmup.NICE)]
+    first, detector = warmup.split_children(children)
+    assert [c.job for c in first] == ["loop-blob", "loop-depth"]  # the loop's kernels: waited for before the loop
+    assert [c.job for c in detector] == ["estimator", "shape"]
 
 
 def _niceness_of(pid: int) -> int | None:

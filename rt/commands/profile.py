@@ -15,7 +15,8 @@ JSON_KEYS = (
     '"recording:PATH", "rate_hz", "frames", "budget_ms", "deadline_misses", "misses_by_stage", "skipped_slots", "frame_ms": '
     '{n, p50_ms, p95_ms, p99_ms, max_ms, mean_ms}, "per_stage": {stage: {n, p50_ms, p95_ms, p99_ms, max_ms, '
     'mean_ms}}, "frame_to_command_ms": {...}, "detector": {runs, rate_hz_achieved, cost_ms{...}}, "hand_bus": '
-    '{...}, "startup": {...}, "jitter": {...}, "histogram_png": PATH | null}'
+    '{...}, "startup": {...}, "jitter": {...}, "cpu": {process_cpu_ms_per_frame, loop_thread_cpu_ms_per_frame, ...}, '
+    '"head": {...}, "histogram_png": PATH | null}'
 )
 
 
@@ -37,6 +38,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=None, help="SIL seed")
     p.add_argument("--report", type=Path, default=None, metavar="DIR", help="write profile.json and latency.png")
     p.add_argument("--json", action="store_true", help="print the JSON document")
+    p.add_argument("--exit-after-first-detection", action="store_true",
+                   help="start-up measurement: stop once the first command reached the hand and the detector gave "
+                   "its first result (the JSON's startup keys; tools/bench_runtime.py --recording)")
     p.set_defaults(func=run)
 
 
@@ -56,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
     print(head, file=sys.stderr if args.json else sys.stdout, flush=True)
     sim = args.recording is None
     opts = RunOptions(sim=sim, recording=args.recording, rate_hz=args.rate, seed=args.seed, max_frames=args.frames,
-                      trials=None if not sim else 10**6, progress=False, max_trial_s=12.0)
+                      trials=None if not sim else 10**6, progress=False, max_trial_s=12.0,
+                      exit_after_first_detection=bool(args.exit_after_first_detection))
     session = Session(cfg, opts, out=sys.stderr)
     report = session.run()
     lat = report["latency"]
@@ -76,6 +81,8 @@ def run(args: argparse.Namespace) -> int:
         "hand_bus": report["hand_bus"],
         "startup": report["startup"],
         "jitter": report["jitter"],
+        "cpu": report["cpu"],
+        "head": report["head"],
         "histogram_png": None,
     }
     if args.report is not None:

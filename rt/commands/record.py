@@ -49,7 +49,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--config", help="TOML config file (the [camera] and [sim] sections are used)")
     p.add_argument("--source", choices=SOURCES, help="camera source (default: camera.source of the config)")
     p.add_argument("--bag", help="RealSense .bag/.db3 recording for --source bag (default: camera.path)")
-    p.add_argument("--color-format", choices=("png", "jpg"), default="png", help="colour image format (default png)")
+    p.add_argument("--color-format", choices=("png", "jpg", "npy"), default="png",
+                   help="colour image format (default png; npy: colour and depth as uncompressed arrays, a replay "
+                   "reads them at memory speed)")
     p.add_argument("--overwrite", action="store_true", help="allow writing into a non-empty folder")
     p.set_defaults(func=_record)
 
@@ -68,25 +70,26 @@ def build_source(cfg: Any, source: str | None, bag: str | None) -> tuple[CameraS
         section["path"] = bag
     kind = section["source"]
     if kind == "sim":
-        return _sim_source(cfg), "SIL world head camera (rt.sim, simulated)"
+        return sim_source(cfg), "SIL world head camera (rt.sim, simulated)"
     cam = open_camera(section)
     what = getattr(cam, "what", None) or f"{kind} {section.get('path', '')}".strip()
     return cam, str(what)
 
 
-def _sim_source(cfg: Any) -> CameraSource:
+def sim_source(cfg: Any, fps: int | None = None, seed: int | None = None) -> CameraSource:
+    """The SIL world's head camera as a recordable source (``rt.sim.recording.SimSceneSource``:
+    trial after trial, with the IMU): ``record --source sim`` and ``sim record`` build it here,
+    the world through ``SimWorld.from_config`` like every SIL rig."""
     try:
-        from rt.sim.camera import SimCamera
+        from rt.sim.recording import SimSceneSource
         from rt.sim.world import SimWorld
     except ImportError as exc:  # pragma: no cover - rt.sim ships with the package
         raise CameraError(f"--source sim: the SIL world is not available ({exc})") from exc
-    from rt.runtime.clock import SimClock
 
-    world = SimWorld.from_config(cfg)
-    world.new_trial(0, 0.0)
-    # simulated time: every frame at camera.fps is rendered, as fast as the renderer and
-    # the PNG writer go (a wall clock would skip the frames the writer is too slow for)
-    return SimCamera(world, SimClock(), fps=int(cfg.camera.fps))
+    world = SimWorld.from_config(cfg, seed=seed)
+    # simulated time: every frame at the rate is rendered, as fast as the renderer and the
+    # image writer go (a wall clock would skip the frames the writer is too slow for)
+    return SimSceneSource(world, fps=int(fps if fps is not None else cfg.camera.fps))
 
 
 class _Progress:

@@ -3,7 +3,7 @@ ONNX object detector, and the configured hand (or the emulator when a recording 
 profiled without ``hand.port``).
 
 Timing: a live camera paces itself and a frame's capture time is its host arrival time;
-a recording is read on the loop rate's grid. The loop phase-locks to the camera: it ticks
+a recording plays at its recorded rate (its frames' timestamps), whatever the loop rate. The loop phase-locks to the camera: it ticks
 ``lead_ns`` after a frame's arrival. There is no ground truth: the user decides which
 object they reach for, and a grasp is judged from the forces the hand reads back.
 """
@@ -65,6 +65,7 @@ class HardwareRig(Rig):
         self.detector: Any = None
         self.path: Any = None  # rt.perception.detector_path.DetectorPath
         self._grid_ns: int | None = None
+        self._ts0 = 0.0
 
     def _camera_section(self) -> Any:
         if not self.recording:
@@ -82,12 +83,32 @@ class HardwareRig(Rig):
         from rt.rigs.hand_link import HandLink
 
         self.camera = open_camera(self._camera_section())
+        # start-up: the detector's ONNX session (and numba's one-off target set-up) on a helper
+        # thread while this one starts the hand link (the emulator's process start is a wait)
+        made: dict[str, Any] = {}
+
+        def make_detector() -> None:
+            try:
+                made["detector"] = Detector.from_config(self.cfg.models)
+                from rt.runtime.warmup import init_numba_target
+
+                init_numba_target()
+            except BaseException as exc:  # noqa: BLE001 - raised on the opening thread below
+                made["error"] = exc
+
+        helper = threading.Thread(target=make_detector, name="detector-init", daemon=True)
+        helper.start()
         if self.recording and not self.cfg.hand.port:
-            self.link = HandLink.emulated_in_process(self.cfg.hand, self.angle_map, seed=0)
+            # the emulated hand in its own process, like a real hand's firmware (in this process
+            # its pty server would compete with the loop and the detector for the GIL)
+            self.link = HandLink.emulated_process(self.cfg.hand, self.angle_map, seed=0)
         else:
             self.link = HandLink.configured(self.cfg.hand, self.angle_map, source=self.cfg.source)
         self.hand = self.link.hand
-        self.detector = Detector.from_config(self.cfg.models)
+        helper.join()
+        if "error" in made:
+            raise made["error"]
+        self.detector = made["detector"]
         self.path = DetectorPath(self.detector, ObjectEstimator(), tracker=_tracker(self.cfg))
         self.camera.open()
 
@@ -121,12 +142,20 @@ class HardwareRig(Rig):
         return arrival_ns
 
     def next_capture_ns(self, last_index: int) -> int | None:
+        return None  # a live camera paces itself; a recording is read ahead and held (publish_at_ns)
+
+    def publish_at_ns(self, frame: Frame) -> int | None:
+        """A recording plays at its RECORDED rate: frame k is published at the first grabbed
+        frame's arrival + (its timestamp - that frame's timestamp), whatever the loop rate (a
+        30 Hz recording gives a 90 Hz loop a new frame every third tick). The grabber reads the
+        next frame as soon as the last is published, so reading and decoding it happens while
+        the last one is in use, as a camera's exposure does."""
         if not self.recording:
-            return None  # a live camera paces itself
+            return None
         if self._grid_ns is None:
             self._grid_ns = self.clock.now_ns()
-        self._grid_ns += self.period_ns
-        return self._grid_ns
+            self._ts0 = float(frame.timestamp_s)
+        return self._grid_ns + int(round((float(frame.timestamp_s) - self._ts0) * 1e9))
 
     def loop_start_ns(self, ring: Any, period_ns: int) -> int:
         """Phase-lock to the camera: tick ``lead_ns`` after a frame's arrival (a free-running

@@ -9,6 +9,10 @@ imported interpreter; where ``os.fork`` is not usable, ``python -m rt.runtime.wa
   half of the renderer's kernels skipped, so each child compiles half (``warm_renderer``),
   plus the marker tracker (``warm_marker_tracker``). The session waits for them before its
   first frame.
+- ``loop-blob`` / ``loop-depth`` (a rig that renders nothing: the hardware rig): the loop's
+  own kernels, half each: the marker tracker and the gesture function's ``eval_poly6_into``
+  (~4 s of compiling that would otherwise run in the session itself, before its first
+  command). The session waits for them before its first frame, as for the renderer's.
 - ``estimator`` (nice +19): ``ObjectEstimator.estimate`` on two synthetic depth frames,
   one per path of the estimator (support plane; plain k-means when no plane is found),
   leaving out ``object_shape_on_plane``;
@@ -50,6 +54,14 @@ def _detector_path_dispatchers() -> list:
         (plane_box, "object_shape_on_plane"), (support_plane, "fit_support_plane"),
         (kmeans, "kmeans2"), (object_shape, "object_shape"), (deproject, "deproject_box"),
     ]
+    return [getattr(m, n) for m, n in names if hasattr(m, n)]
+
+
+def _loop_dispatchers() -> list:
+    from rt.geometry import deproject, marker
+    from rt.gesture import sggm
+
+    names = [(marker, "marker_mask"), (marker, "largest_blob"), (deproject, "robust_depth"), (sggm, "eval_poly6_into")]
     return [getattr(m, n) for m, n in names if hasattr(m, n)]
 
 
@@ -158,6 +170,31 @@ def warm_marker_tracker(width: int = 640, height: int = 480) -> None:
     MarkerTracker(width, height).update(Frame(0, 0.0, color, depth, intr))
 
 
+def warm_gesture_function() -> None:
+    """Compile the gesture function's evaluation (``eval_poly6_into``, the types the
+    controller passes)."""
+    from rt.gesture.sggm import DEGREE, N_DOF, eval_poly6_into
+
+    eval_poly6_into(np.zeros((N_DOF, DEGREE + 1)), 0.0, 1.0, 0.5, np.empty(N_DOF))
+
+
+LOOP_PARTS = ("blob", "depth")
+
+
+def warm_loop_kernels(part: str = "all", width: int = 640, height: int = 480) -> None:
+    """The ``loop-*`` jobs, half each: ``blob`` the marker's mask and blob kernels (the depth
+    kernels skipped: their outputs are not used), ``depth`` its depth and deprojection kernels
+    and the gesture function; ``all`` everything."""
+    import rt.geometry.marker as marker
+
+    skipped = {"blob": [(marker, "robust_depth"), (marker, "deproject_pixel")],
+               "depth": [(marker, "marker_mask"), (marker, "largest_blob")], "all": []}[part]
+    with _skipped(skipped):
+        warm_marker_tracker(width, height)
+    if part in ("depth", "all"):
+        warm_gesture_function()
+
+
 RENDER_PARTS = ("raycast", "frame")
 
 
@@ -177,14 +214,17 @@ def warm_renderer(camera_width: int = 640, part: str = "all") -> None:
         world.render(0.5, 0)
     if part in ("raycast", "all"):
         warm_marker_tracker(world.intrinsics.width, world.intrinsics.height)
+    if part in ("frame", "all"):
+        warm_gesture_function()
 
 
-JOBS = {"estimator": lambda: warm_object_estimator(skip_shape_kernel=True), "shape": warm_shape_kernel}
+JOBS = {"estimator": lambda: warm_object_estimator(skip_shape_kernel=True), "shape": warm_shape_kernel,
+        "loop-blob": partial(warm_loop_kernels, "blob"), "loop-depth": partial(warm_loop_kernels, "depth")}
 DETECTOR_JOBS = ("estimator", "shape")  # what the detector path needs
 NICE = 19  # the detector-path children yield the CPU to the session (and to the renderer child)
 
 
-def _init_numba_target() -> None:
+def init_numba_target() -> None:
     """Load numba's typing and lowering registries (~0.7 s, otherwise done by the first
     compile or cache load of every process); guarded: numba internals."""
     try:
@@ -272,6 +312,8 @@ def start_background_warmup(sil_camera_width: int | None = None) -> list[Child]:
     if fork and sil_camera_width is not None and cache_is_cold(_render_dispatchers()):
         width = int(sil_camera_width)
         jobs[:0] = [(f"render-{part}", partial(warm_renderer, width, part), 0) for part in RENDER_PARTS]
+    elif fork and sil_camera_width is None and cache_is_cold(_loop_dispatchers()):
+        jobs[:0] = [(f"loop-{part}", partial(warm_loop_kernels, part), 0) for part in LOOP_PARTS]
     if not jobs:
         return []
     if fork:
@@ -280,9 +322,13 @@ def start_background_warmup(sil_camera_width: int | None = None) -> list[Child]:
     return [SpawnedChild(job, nice) for job, _, nice in jobs]
 
 
+_init_numba_target = init_numba_target
+
+
 def split_children(children: list[Child]) -> tuple[list[Child], list[Child]]:
-    """(the renderer's children, the detector path's children)."""
-    render = [c for c in children if c.job.startswith("render")]
+    """(the children the first frame waits for: the renderer's and the loop's, the detector
+    path's children)."""
+    render = [c for c in children if c.job.startswith(("render", "loop"))]
     return render, [c for c in children if c not in render]
 
 

@@ -193,8 +193,8 @@ class Pipeline:
 
         t = time.perf_counter()
         render_children, detector_children = split_children(children or [])
+        wait_for(render_children)  # they compile the loop's kernels (marker, gesture function) too
         self._warm_control()
-        wait_for(render_children)
         with self.rig.lock:
             frame = self.camera.read(max(2.0, float(self.cfg.camera.timeout_s)))
             self.ring.put(frame, self.clock.now_ns(), self.clock.now_ns())
