@@ -12,7 +12,7 @@ from rt.errors import ProsthandError
 
 JSON_KEYS = (
     'JSON (--json): {"host": {cpu_model, cores, usable_cores, python, platform}, "source": "sim" | '
-    '"recording:PATH", "rate_hz", "frames", "budget_ms", "deadline_misses", "misses_by_stage", "skipped_slots", "frame_ms": '
+    '"recording:PATH", "rate_hz", "frames", "budget_ms", "deadline_misses", "misses_by_stage", "skipped_slots", "frames_without_new_camera_frame", "frame_ms": '
     '{n, p50_ms, p95_ms, p99_ms, max_ms, mean_ms}, "per_stage": {stage: {n, p50_ms, p95_ms, p99_ms, max_ms, '
     'mean_ms}}, "frame_to_command_ms": {...}, "detector": {runs, rate_hz_achieved, cost_ms{...}}, "hand_bus": '
     '{...}, "startup": {...}, "jitter": {...}, "cpu": {process_cpu_ms_per_frame, loop_thread_cpu_ms_per_frame, ...}, '
@@ -74,6 +74,7 @@ def run(args: argparse.Namespace) -> int:
         "deadline_misses": lat["deadline_misses"],
         "misses_by_stage": lat["misses_by_stage"],
         "skipped_slots": lat["skipped_slots"],
+        "frames_without_new_camera_frame": lat.get("frames_without_new_camera_frame"),
         "frame_ms": {k: lat[k] for k in ("p50_ms", "p95_ms", "p99_ms", "max_ms")},
         "per_stage": lat["per_stage"],
         "frame_to_command_ms": lat["frame_to_command_ms"],

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import dataclasses
 import threading
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
@@ -64,8 +64,10 @@ class TrackingFrame:
     """See the module docstring. ``compensate``: use the IMU orientation when the frames have
     one; ``tracker``: the detector path's ``SharedTracker`` (None: no predictions)."""
 
-    def __init__(self, compensate: bool = True, tracker: SharedTracker | None = None) -> None:
+    def __init__(self, compensate: bool = True, tracker: SharedTracker | None = None,
+                 imu_seen: Callable[[], bool] | None = None) -> None:
         self.compensate = bool(compensate)
+        self.imu_seen = imu_seen  # whether the source has delivered IMU samples (None: assume so)
         self.tracker = tracker
         self.mode = "camera"  # of the current trial: "camera" | "gravity"
         self.decided = False
@@ -119,8 +121,11 @@ class TrackingFrame:
         orientation). The first result of a trial decides the mode."""
         rot = getattr(result, "rot", None)
         if not self.decided:
+            has_imu = rot is not None or (self.imu_seen is not None and self.imu_seen())
+            if self.compensate and has_imu and rot is None:
+                return None  # a frame read before the orientation was (re)anchored: wait for the next result
             self.decided = True
-            self.mode = "gravity" if self.compensate and rot is not None else "camera"
+            self.mode = "gravity" if self.compensate and has_imu else "camera"
             if self.mode == "gravity":
                 self.trials_gravity += 1
             else:

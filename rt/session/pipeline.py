@@ -89,7 +89,7 @@ class Pipeline:
         # frame the wrist and objects are kept in (gravity-aligned when the frames have it)
         self.head = HeadOrientation() if bool(cfg.camera.imu) else None
         self.tframe = TrackingFrame(bool(cfg.camera.head_compensation) and self.head is not None,
-                                    tracker=shared_tracker(rig))
+                                    tracker=shared_tracker(rig), imu_seen=lambda: self.grabber.imu_frames > 0)
         self.grabber = CameraGrabber(self.camera, self.ring, clock, rig, events, timeout_s=float(cfg.camera.timeout_s),
                                      lock=rig.lock, head=self.head)
         self.detector = DetectorWorker(rig.detect, self.ring, clock, float(cfg.models.detector_rate_hz), events,
@@ -299,9 +299,7 @@ class Pipeline:
         self.det_seen = -1
         self.est = None
         self.trace.reset()
-        if self.head is not None:
-            self.head.reset()  # the tracking frame: gravity with the yaw of this trial's start
-        self.tframe.new_scene()
+        self.tframe.new_scene()  # (the head orientation was re-anchored by TrialFlow.begin, under the rig's lock)
 
     # ------------------------------------------------------------------ stages
     def _st_acquire(self, ctx: Any) -> None:

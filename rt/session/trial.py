@@ -233,6 +233,8 @@ class TrialFlow:
         p = self.p
         with p.rig.lock:
             scene = p.rig.new_scene(index)
+            if p.head is not None:
+                p.head.reset()  # re-anchored from the first frame read after this (under the lock)
             p.min_seq = p.grabber.first_seq_after_now() - 1  # frames of the old scene are refused
         self.scene = scene
         tr = TrialRecord(index=index)

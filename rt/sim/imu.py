@@ -102,8 +102,8 @@ class SimImu:
     @staticmethod
     def _indices(t0: float, t1: float, rate: float) -> np.ndarray:
         """Sample numbers k with t0 < k / rate <= t1."""
-        k0 = math.floor(t0 * rate + 1e-9) + 1 if math.isfinite(t0) else max(0, math.ceil(t1 * rate - 1.0))
         k1 = math.floor(t1 * rate + 1e-9)
+        k0 = math.floor(t0 * rate + 1e-9) + 1 if math.isfinite(t0) else k1  # -inf: the latest sample only
         return np.arange(max(k0, 0), k1 + 1, dtype=np.int64)
 
     def angular_velocity(self, pose_at: Callable[[float], tuple[np.ndarray, np.ndarray]], t: float,
