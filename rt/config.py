@@ -115,7 +115,8 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "detector_graph_cache": Key(str, "auto", "folder of onnxruntime-optimised detector graphs saved at the first "
                                     "start and loaded later (skips graph optimisation); auto = "
                                     "$XDG_CACHE_HOME/prosthand/ort; empty = optimise at every start"),
-        "detector_rate_hz": Key(NUM, 5.0, "object detector worker rate", _range(0.1, 90.0)),
+        "detector_rate_hz": Key(NUM, 15.0, "object detector worker rate (Hz; one run of the default model costs ~30 ms of "
+                                "CPU: 15 Hz is ~45 % of one core)", _range(0.1, 90.0)),
         "detector_tracker": Key(bool, True, "feed a box tracker (rt.perception.box_tracker) with every detector result; "
                                 "in the camera frame (no head compensation) the loop uses its predictions between "
                                 "detector results"),
