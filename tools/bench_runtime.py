@@ -16,6 +16,10 @@ Prints one table (and ``--json``: the same numbers as one JSON object):
 
 Reproduce: ``.venv/bin/python tools/bench_runtime.py --minutes 10`` (``--minutes 1`` for a
 quick look; ``--fifo`` runs the soak with ``loop.sched_fifo = true`` where permitted).
+Start-up of the real perception path too: ``--recording DIR`` (a folder recording, e.g.
+``prosthand sim record --out DIR --seconds 5 --rate 90``; ``profile --recording DIR
+--exit-after-first-detection``, real ONNX detector), ``--repeats N`` cold/warm pairs,
+``--skip-soak`` for the start-up alone.
 """
 
 from __future__ import annotations
@@ -41,14 +45,19 @@ def _last_json(text: str) -> dict:
     raise RuntimeError(f"no JSON in the output:\n{text[-2000:]}")
 
 
-def start_time(cache_dir: str, env_extra: dict[str, str] | None = None) -> dict:
+def start_time(cache_dir: str, env_extra: dict[str, str] | None = None, recording: str | None = None,
+               rate: int = 90) -> dict:
+    """One start-up: the SIL session (``run --sim``), or with ``recording`` the real perception
+    path (``profile --recording``: the ONNX detector, the emulated hand in its own process)."""
     env = {**os.environ, "NUMBA_CACHE_DIR": cache_dir, **(env_extra or {})}
     t = time.monotonic()
-    proc = subprocess.run(
-        [*PROSTHAND, "run", "--sim", "--trials", "1", "--exit-after-first-detection", "--no-progress", "--json",
-         "--no-plots"],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
-    )
+    if recording is None:
+        cmd = [*PROSTHAND, "run", "--sim", "--trials", "1", "--exit-after-first-detection", "--no-progress", "--json",
+               "--no-plots"]
+    else:
+        cmd = [*PROSTHAND, "profile", "--recording", recording, "--rate", str(rate), "--frames", "100000",
+               "--exit-after-first-detection", "--json"]
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
     wall = time.monotonic() - t
     if proc.returncode != 0:
         raise RuntimeError(f"start-up run failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
@@ -152,13 +161,37 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", default=None, help="config TOML for the soak")
     ap.add_argument("--fifo", action="store_true", help="soak with loop.sched_fifo = true")
     ap.add_argument("--skip-startup", action="store_true")
+    ap.add_argument("--skip-soak", action="store_true", help="start-up only")
+    ap.add_argument("--recording", default=None, metavar="DIR",
+                    help="also time the start-up of the real perception path on this recording (profile --recording, "
+                    "e.g. one made by `prosthand sim record --rate 90`)")
+    ap.add_argument("--repeats", type=int, default=1, help="cold/warm start-up pairs (default 1)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
     result: dict = {"minutes": args.minutes, "rate_hz": args.rate}
     if not args.skip_startup:
-        with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
-            result["cold_start"] = start_time(cache)
-            result["warm_start"] = start_time(cache)
+        for key, rec in (("", None), ("recording_", args.recording)):
+            if key and rec is None:
+                continue
+            pairs = []
+            for _ in range(max(1, args.repeats)):
+                with tempfile.TemporaryDirectory(prefix="numba-cold-") as cache:
+                    pairs.append((start_time(cache, recording=rec, rate=args.rate if rec else 90),
+                                  start_time(cache, recording=rec, rate=args.rate if rec else 90)))
+            result[f"{key}cold_start"], result[f"{key}warm_start"] = pairs[-1]
+            result[f"{key}startup_repeats"] = [{"cold": c, "warm": w} for c, w in pairs]
+            result[f"{key}load_avg"] = [round(x, 2) for x in os.getloadavg()]
+    if args.skip_soak:
+        if args.json:
+            print(json.dumps(result))
+            return 0
+        for key in ("", "recording_"):
+            for c_w in result.get(f"{key}startup_repeats", []):
+                c, w = c_w["cold"], c_w["warm"]
+                print(f"{'recording' if key else 'SIL'} start-up: cold first command {c['first_command_s']} s, first "
+                      f"detection {c['first_detection_s']} s; warm {w['first_command_s']} / {w['first_detection_s']} s "
+                      f"(load {result[f'{key}load_avg']})")
+        return 0
     config = args.config
     tmp_cfg = None
     if args.fifo:

@@ -66,6 +66,11 @@ class HardwareRig(Rig):
         self.path: Any = None  # rt.perception.detector_path.DetectorPath
         self._grid_ns: int | None = None
         self._ts0 = 0.0
+        # imported here, not at grasp_done: importing rt.sim there took ~100 ms inside the
+        # control stage (a deadline miss at every grasp)
+        from rt.sim.contact import grasp_success_forces
+
+        self._success_rule = grasp_success_forces
 
     def _camera_section(self) -> Any:
         if not self.recording:
@@ -176,9 +181,7 @@ class HardwareRig(Rig):
         decided = record.decided
         if decided is None:
             return GraspVerdict(None, "")
-        from rt.sim.contact import grasp_success_forces
-
-        ok, why = grasp_success_forces(decided, feedback.forces_n, float(self.cfg.control.success_min_force_n))
+        ok, why = self._success_rule(decided, feedback.forces_n, float(self.cfg.control.success_min_force_n))
         return GraspVerdict(bool(ok), why + " (judged from the hand's forces)")
 
 

@@ -240,8 +240,10 @@ class SilRig(Rig):
         spec = self.spec
         if spec is None:
             return None
-        with self.lock:
-            objs = self.world.objects_in_camera((frame_ns - self.camera.t0_ns) * 1e-9)
+        # no lock: the trial (set by the loop thread itself, in new_scene) and the head pose are
+        # only read here, and waiting for the camera thread's render (~10 ms, under the lock)
+        # inside the control stage cost a deadline miss at every commit at 90 Hz
+        objs = self.world.objects_in_camera((frame_ns - self.camera.t0_ns) * 1e-9)
         p = np.asarray(xyz, dtype=float)
         d = [float(np.linalg.norm(np.asarray(o.xyz) - p)) for o in objs]
         i = int(np.argmin(d))
