@@ -399,6 +399,7 @@ class RealSenseSource(CameraSource):
 
 def _motion_streams(rs: Any) -> tuple[Any, Any] | None:
     """(gyro, accel) stream kinds of this pyrealsense2, None where it has none (a mock)."""
-    gyro = getattr(rs.stream, "gyro", None)
-    accel = getattr(rs.stream, "accel", None)
+    stream = getattr(rs, "stream", None)
+    gyro = getattr(stream, "gyro", None)
+    accel = getattr(stream, "accel", None)
     return None if gyro is None or accel is None else (gyro, accel)
