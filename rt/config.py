@@ -93,6 +93,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "fps": Key(int, 30, "camera frame rate", _choice(30, 60, 90)),
         "serial": Key(str, "", "RealSense serial number; empty = first device"),
         "timeout_s": Key(NUM, 1.0, "frame wait timeout (s)", _range(0.01, 10.0)),
+        "imu": Key(bool, True, "read the camera's motion streams (D455 gyro + accelerometer; folder recordings: "
+                   "imu.csv) and track the head's orientation from them (rt.perception.head_motion)"),
+        "head_compensation": Key(bool, True, "keep the wrist and the objects in a gravity-aligned frame compensated for "
+                                 "head rotation (needs camera.imu and a source with motion streams; else the camera "
+                                 "frame, with the box tracker between detections)"),
     },
     "models": {
         "detector": Key(str, "detector_int8", "manifest name or .onnx path of the object detector: detector_int8 "
@@ -114,7 +119,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "detector_graph_cache": Key(str, "auto", "folder of onnxruntime-optimised detector graphs saved at the first "
                                     "start and loaded later (skips graph optimisation); auto = "
                                     "$XDG_CACHE_HOME/prosthand/ort; empty = optimise at every start"),
-        "detector_rate_hz": Key(NUM, 5.0, "object detector worker rate", _range(0.1, 90.0)),
+        "detector_rate_hz": Key(NUM, 15.0, "object detector worker rate (Hz; one run of the default model costs ~30 ms of "
+                                "CPU: 15 Hz is ~45 % of one core)", _range(0.1, 90.0)),
+        "detector_tracker": Key(bool, True, "feed a box tracker (rt.perception.box_tracker) with every detector result; "
+                                "in the camera frame (no head compensation) the loop uses its predictions between "
+                                "detector results"),
     },
     "hand": {
         "port": Key(str, "", "serial device (or CAN channel) of the hand; empty = none configured"),
@@ -146,6 +155,9 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "max_consecutive_misses": Key(int, 5, "safe stop after this many consecutive misses", _range(1, 1000)),
         "gc_freeze": Key(bool, True, "gc.freeze() after start-up and collect in idle slack"),
         "cpu_affinity": Key(list, [], "CPU ids to pin the process to; empty = leave"),
+        "thread_cpus": Key(list, [], "CPU ids to pin the loop thread alone to (after the camera, detector and hand "
+                           "threads started); with models.detector_cpus on another core the loop keeps a core to "
+                           "itself; empty = leave", _cpu_ids),
         "sched_fifo": Key(bool, False, "request SCHED_FIFO (needs CAP_SYS_NICE)"),
         "sched_priority": Key(int, 10, "SCHED_FIFO priority", _range(1, 99)),
         "recover_frames": Key(int, 3, "on-time frames that end a degrade step (skip optional / hold)", _range(1, 1000)),
@@ -254,6 +266,23 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "layout": Key(str, "multi", "multi (three objects in a row) | single (one object 0.45 m from the wrist)", _choice("multi", "single")),
         "spacing_m": Key(NUM, 0.0, "object spacing of the multi layout (m); 0 = drawn per trial from 0.30/0.25/0.20/0.15", lambda v: None if v == 0 or 0.10 <= v <= 0.60 else "must be 0 or in 0.10..0.60"),
         "head_turn_gain": Key(NUM, 0.35, "fraction of the way the head's gaze turns from its rest point toward the intended object", _range(0.0, 1.0)),
+        "head_motion": Key(str, "gaze", "SIL head motion (rt.sim.head): gaze (the gaze turns toward the intended object, "
+                           "head_turn_gain) | look_around (the gaze turn plus a glance away during the reach) | still",
+                           _choice("still", "gaze", "look_around")),
+        "head_look_deg": Key(NUM, 20.0, "look_around: yaw amplitude of the glance (deg; side drawn per trial)", _range(0.0, 90.0)),
+        "head_look_pitch_deg": Key(NUM, 5.0, "look_around: pitch amplitude of the glance, up (deg)", _range(-45.0, 45.0)),
+        "head_look_s": Key(NUM, 1.0, "look_around: out-and-back duration of the glance (s)", _range(0.1, 10.0)),
+        "head_look_at": Key(NUM, 0.25, "look_around: the glance starts at this fraction of the reach", _range(-1.0, 2.0)),
+        "head_sway_deg": Key(NUM, 0.0, "continuous head sway amplitude on top of the motion (deg; 0 = none)", _range(0.0, 10.0)),
+        "head_pivot_m": Key(NUM, 0.0, "the head turns about a neck pivot this far behind the camera (m; 0 = about the "
+                            "camera centre)", _range(0.0, 0.3)),
+        "imu": Key(bool, True, "the SIL camera has the D455's IMU (gyro + accelerometer samples with each frame, rt.sim.imu)"),
+        "imu_gyro_hz": Key(NUM, 200.0, "SIL IMU gyro rate (Hz; D455: 200 or 400)", _range(10.0, 2000.0)),
+        "imu_accel_hz": Key(NUM, 62.5, "SIL IMU accelerometer rate (Hz; D455: 62.5 or 250, units after mid 2022: 100 or 200)",
+                            _range(10.0, 2000.0)),
+        "imu_noise_scale": Key(NUM, 1.0, "SIL IMU white noise x the BMI055 data-sheet densities (0 = none)", _range(0.0, 100.0)),
+        "imu_bias_scale": Key(NUM, 1.0, "SIL IMU bias sigma x the BMI055 typical offsets (1 deg/s, 60 mg; 0 = none)",
+                              _range(0.0, 100.0)),
         "depth_noise_k": Key(NUM, 0.005, "D455 depth noise sigma = k * z^2 (1/m); 0.005 = 2 % at 4 m", _range(0.0, 0.1)),
         "frame_drop_p": Key(NUM, 0.01, "probability that the sim camera drops a frame", _range(0.0, 0.5)),
         "detector_model": Key(str, "calibrated", "SIL detector stage: calibrated (as the shipped detector treats real objects: occlusion, score-dependent misses, class confusion; rt/sim/detector_calibration.json) | geometric (true classes, projected boxes, no occlusion)", _choice("calibrated", "geometric")),

@@ -13,10 +13,11 @@ from rt.errors import ProsthandError
 
 JSON_KEYS = (
     'JSON (--json): {"host": {cpu_model, cores, usable_cores, python, platform}, "source": "sim" | '
-    '"recording:PATH", "rate_hz", "frames", "budget_ms", "deadline_misses", "misses_by_stage", "skipped_slots", "frame_ms": '
+    '"recording:PATH", "rate_hz", "frames", "budget_ms", "deadline_misses", "misses_by_stage", "skipped_slots", "frames_without_new_camera_frame", "frame_ms": '
     '{n, p50_ms, p95_ms, p99_ms, max_ms, mean_ms}, "per_stage": {stage: {n, p50_ms, p95_ms, p99_ms, max_ms, '
     'mean_ms}}, "frame_to_command_ms": {...}, "detector": {runs, rate_hz_achieved, cost_ms{...}}, "hand_bus": '
-    '{...}, "startup": {...}, "jitter": {...}, "safety": {...} (report.json safety), "stopped_reason", '
+    '{...}, "startup": {...}, "jitter": {...}, "cpu": {process_cpu_ms_per_frame, loop_thread_cpu_ms_per_frame, ...}, '
+    '"head": {...}, "safety": {...} (report.json safety), "stopped_reason", '
     '"histogram_png": PATH | null, "recording": {...} (with --record: report.json\'s recording section, '
     'docs/recording.md)}. Exit status 0; 1 with a one-line reason; 3 when a hand fault did not clear, 4 '
     'when the hand stopped answering (as prosthand run; the document is printed all the same)'
@@ -44,6 +45,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the JSON document")
     p.add_argument("--emulated-hand", action="store_true",
                    help="--sim: the SIL's own emulated hand even when hand.port is set")
+    p.add_argument("--exit-after-first-detection", action="store_true",
+                   help="start-up measurement: stop once the first command reached the hand and the detector gave "
+                   "its first result (the JSON's startup keys; tools/bench_runtime.py --recording)")
     add_fault_flags(p)
     from rt.record import add_arguments
 
@@ -71,7 +75,8 @@ def run(args: argparse.Namespace) -> int:
     sim = args.recording is None
     opts = RunOptions(sim=sim, recording=args.recording, rate_hz=args.rate, seed=args.seed, max_frames=args.frames,
                       trials=None if not sim else 10**6, progress=False, max_trial_s=12.0,
-                      faults=fault_plan(args, fast=False), emulated_hand=args.emulated_hand)
+                      faults=fault_plan(args, fast=False), emulated_hand=args.emulated_hand,
+                      exit_after_first_detection=bool(args.exit_after_first_detection))
     try:
         session = Session(cfg, opts, out=sys.stderr, listeners=listeners)
         report = session.run()
@@ -87,6 +92,7 @@ def run(args: argparse.Namespace) -> int:
         "deadline_misses": lat["deadline_misses"],
         "misses_by_stage": lat["misses_by_stage"],
         "skipped_slots": lat["skipped_slots"],
+        "frames_without_new_camera_frame": lat.get("frames_without_new_camera_frame"),
         "frame_ms": {k: lat[k] for k in ("p50_ms", "p95_ms", "p99_ms", "max_ms")},
         "per_stage": lat["per_stage"],
         "frame_to_command_ms": lat["frame_to_command_ms"],
@@ -94,6 +100,8 @@ def run(args: argparse.Namespace) -> int:
         "hand_bus": report["hand_bus"],
         "startup": report["startup"],
         "jitter": report["jitter"],
+        "cpu": report["cpu"],
+        "head": report["head"],
         "safety": report["safety"],
         "stopped_reason": report["stopped_reason"],
         "histogram_png": None,

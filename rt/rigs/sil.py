@@ -32,6 +32,7 @@ import numpy as np
 
 from rt.camera.base import Frame
 from rt.errors import ProsthandError
+from rt.perception.tracking_frame import SharedTracker
 from rt.rigs.base import FoundObject, GraspVerdict, Rig, RigInfo, TrialScene
 from rt.runtime.clock import MonotonicClock, SimClock
 from rt.runtime.hand_io import HandFeedback
@@ -116,7 +117,7 @@ class SilRig(Rig):
         self.angle_map = AngleMap.load(cfg.hand.calibration or None)
         self.sim_detector = SimDetector.from_config(self.world, cfg)
         # the detector stage's boxes -> the real object estimator on the rendered depth
-        self.path = DetectorPath(self._sim_detections, ObjectEstimator())
+        self.path = DetectorPath(self._sim_detections, ObjectEstimator(), tracker=_tracker(cfg))
         # [sim] render: "roi" renders only what the pipeline reads (lockstep only: the detector
         # runs on the frame just rendered); a listener that reads whole frames needs "full"
         self.render_setting = str(getattr(cfg.sim, "render", "auto"))
@@ -297,8 +298,10 @@ class SilRig(Rig):
         spec = self.spec
         if spec is None:
             return None
-        with self.lock:
-            objs = self.world.objects_in_camera((frame_ns - self.camera.t0_ns) * 1e-9)
+        # no lock: the trial (set by the loop thread itself, in new_scene) and the head pose are
+        # only read here, and waiting for the camera thread's render (~10 ms, under the lock)
+        # inside the control stage cost a deadline miss at every commit at 90 Hz
+        objs = self.world.objects_in_camera((frame_ns - self.camera.t0_ns) * 1e-9)
         p = np.asarray(xyz, dtype=float)
         d = [float(np.linalg.norm(np.asarray(o.xyz) - p)) for o in objs]
         i = int(np.argmin(d))
@@ -346,3 +349,8 @@ class SilRig(Rig):
         if self.spec is not None:
             return min(max_trial_s, float(self.spec.end_s) + 4.0)
         return max_trial_s
+
+
+def _tracker(cfg: Any) -> SharedTracker | None:
+    """The box tracker the detector path feeds (``models.detector_tracker``), shared with the loop."""
+    return SharedTracker() if bool(cfg.models.detector_tracker) else None
