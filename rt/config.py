@@ -143,6 +143,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "bus_lost_ms": Key(NUM, 80.0, "bus watchdog: no answer for this long since the first unanswered request -> the "
                            "hand is lost, the safe state is declared and no motion command is written until it "
                            "answers again; 0 = off (ms)", _range(0.0, 10000.0)),
+        "supersede_late_commands": Key(bool, True, "real time: a tracking command the hand thread takes so late (posted "
+                                       "while it read back) that its write would still be on the bus when the loop's "
+                                       "next command comes is replaced by that next one (hand_io.superseded; "
+                                       "docs/runtime.md)"),
         "bus_recovery_s": Key(NUM, 5.0, "after a bus fault (no valid reply): how long to wait for the hand to answer "
                               "again before the session stops (s)", _range(0.1, 3600.0)),
     },

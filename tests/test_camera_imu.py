@@ -186,7 +186,9 @@ def test_bag_playback_delivers_the_motion_samples_of_each_frame(tmp_path: Path) 
             assert imu.accel[-1, 3] == pytest.approx(0.1 * i, abs=1e-5)  # this frame's accelerometer sample
         seen += len(imu.gyro)
         prev = t
-    assert seen >= len(frames)  # one pipeline passes at least the newest gyro sample a frameset (see the module doc)
+    # one pipeline passes at least the newest gyro sample a frameset (see the module doc); the
+    # playback's first frameset can come before its first motion frame (seen on a loaded host)
+    assert seen >= len(frames) - 1
 
 
 def test_without_motion_streams_a_live_mock_gives_none() -> None:

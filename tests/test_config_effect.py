@@ -206,6 +206,7 @@ PIPELINE_ROWS: list[tuple[str, str, Any, Callable[[Pipeline], Any]]] = [
     ("hand", "id", 7, lambda p: p.rig.link.model.hand_id == 7),
     ("hand", "protocol", "modbus", lambda p: p.rig.link.server.protocol == "modbus"),
     ("hand", "speed", 700, lambda p: p.controller.closing.fast == 700 and set(p.full_speed) == {700}),
+    ("hand", "supersede_late_commands", False, lambda p: p.hand_io.supersede is False),
     ("camera", "imu", False, lambda p: p.head is None and p.grabber.head is None and not p.tframe.compensate),
     ("camera", "head_compensation", False, lambda p: p.head is not None and not p.tframe.compensate),
     ("models", "detector_tracker", False, lambda p: p.tframe.tracker is None and p.rig.path.tracker is None),

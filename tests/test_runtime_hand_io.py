@@ -158,3 +158,87 @@ def test_logs_are_rings():
 def test_unknown_kind_is_rejected():
     with pytest.raises(ValueError):
         HandCommand(np.zeros(6), 0, 0, kind="bogus")
+
+
+def _late_io(supersede: bool = True, write_est_ms: float = 6.5, period_ms: float = 11.0) -> tuple[HandIO, SimClock]:
+    clock = SimClock()
+    io = HandIO(FakeHand(clock), clock, max_age_ns=10**9, lockstep=True, supersede=supersede,
+                period_ns=int(period_ms * 1e6))
+    io._write_est_ns = write_est_ms * 1e6  # as measured by earlier writes
+    return io, clock
+
+
+def test_a_command_taken_too_late_to_write_before_the_next_is_superseded_by_it():
+    io, clock = _late_io()
+    clock.advance_ns(100_000_000)
+    late = _cmd(1, clock.now_ns())
+    io.mailbox.post(late)
+    assert io.mailbox.take(0.0) is late
+    clock.advance_ns(6_000_000)  # the thread was reading back for 6 ms: 5 ms left < a 6.5 ms write
+    newer = _cmd(2, clock.now_ns())
+    io.mailbox.post(newer)  # the loop's next command is already there
+    assert io._freshest(late) is newer
+    assert io.superseded == 1 and io.stats()["superseded"] == 1
+
+
+def test_a_command_in_time_or_with_supersede_off_is_written_as_it_is():
+    io, clock = _late_io()
+    clock.advance_ns(100_000_000)
+    cmd = _cmd(1, clock.now_ns())
+    clock.advance_ns(1_000_000)  # 10 ms left before the next post: the write fits
+    io.mailbox.post(_cmd(2, clock.now_ns()))
+    assert io._freshest(cmd) is cmd
+    off, clock2 = _late_io(supersede=False)
+    clock2.advance_ns(100_000_000)
+    cmd2 = _cmd(1, clock2.now_ns())
+    clock2.advance_ns(6_000_000)
+    off.mailbox.post(_cmd(2, clock2.now_ns()))
+    assert off._freshest(cmd2) is cmd2 and off.superseded == 0
+    # a write longer than the interval between posts cannot fit anyway: never held back
+    slow, clock3 = _late_io(write_est_ms=12.0)
+    clock3.advance_ns(100_000_000)
+    cmd3 = _cmd(1, clock3.now_ns())
+    clock3.advance_ns(6_000_000)
+    slow.mailbox.post(_cmd(2, clock3.now_ns()))
+    assert slow._freshest(cmd3) is cmd3
+    # safe poses are never superseded
+    safe = _cmd(3, clock3.now_ns(), kind="safe_open")
+    assert io._freshest(safe) is safe
+
+
+def test_when_no_newer_command_comes_the_late_one_is_written_and_the_post_interval_is_the_mailboxs():
+    io, clock = _late_io(period_ms=2.0, write_est_ms=1.5)  # short waits: the test's wall time
+    clock.advance_ns(100_000_000)
+    late = _cmd(1, clock.now_ns())
+    clock.advance_ns(1_000_000)  # 1 ms left < 1.5 ms
+    assert io._freshest(late) is late and io.superseded == 0
+    # a loop that posts every 22 ms (no new camera frame every tick): 6 ms late still fits
+    io2, clock2 = _late_io()
+    for i in range(30):
+        io2.mailbox.post(_cmd(i, clock2.now_ns()))
+        clock2.advance_ns(22_000_000)
+    assert io2.mailbox.track_gap_ns == pytest.approx(22e6)
+    cmd = _cmd(99, clock2.now_ns())
+    io2.mailbox.post(cmd)
+    io2.mailbox.take(0.0)
+    clock2.advance_ns(6_000_000)
+    io2.mailbox.post(_cmd(100, clock2.now_ns()))
+    assert io2._freshest(cmd) is cmd
+
+
+def test_command_path_and_data_age_logs():
+    clock = SimClock()
+    hand = FakeHand(clock)
+    hand.write_delay_ns = 2_000_000
+    io = HandIO(hand, clock, max_age_ns=10**9, lockstep=True)
+    for i in range(3):
+        t = clock.now_ns()
+        clock.advance_ns(1_000_000)  # the loop posts 1 ms after the frame
+        io.post(HandCommand(np.full(6, 0.1), frame_time_ns=t, created_ns=clock.now_ns(), seq=i, frame=i))
+        io.cycle()
+        clock.advance_ns(7_000_000)
+    path = io.command_path_ms()
+    assert np.allclose(path["to_post"], 1.0) and np.allclose(path["bus_wait"], 0.0) and np.allclose(path["write"], 2.0)
+    age = io.command_data_age_ms()
+    # between two writes 10 ms apart the age runs from 3 ms (write end - frame) to 13 ms
+    assert age.min() == pytest.approx(3.0) and age.max() == pytest.approx(12.0) and len(age) == 20

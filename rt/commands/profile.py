@@ -15,7 +15,8 @@ JSON_KEYS = (
     'JSON (--json): {"host": {cpu_model, cores, usable_cores, python, platform}, "source": "sim" | '
     '"recording:PATH", "rate_hz", "frames", "budget_ms", "deadline_misses", "misses_by_stage", "skipped_slots", "frames_without_new_camera_frame", "frame_ms": '
     '{n, p50_ms, p95_ms, p99_ms, max_ms, mean_ms}, "per_stage": {stage: {n, p50_ms, p95_ms, p99_ms, max_ms, '
-    'mean_ms}}, "frame_to_command_ms": {...}, "detector": {runs, rate_hz_achieved, cost_ms{...}}, "hand_bus": '
+    'mean_ms}}, "frame_to_command_ms": {...}, "command_data_age_ms": {...} (the age of the frame behind the '
+    'hand\'s newest command, sampled every 1 ms), "detector": {runs, rate_hz_achieved, cost_ms{...}}, "hand_bus": '
     '{...}, "startup": {...}, "jitter": {...}, "cpu": {process_cpu_ms_per_frame, loop_thread_cpu_ms_per_frame, ...}, '
     '"head": {...}, "safety": {...} (report.json safety), "stopped_reason", '
     '"histogram_png": PATH | null, "recording": {...} (with --record: report.json\'s recording section, '
@@ -96,6 +97,7 @@ def run(args: argparse.Namespace) -> int:
         "frame_ms": {k: lat[k] for k in ("p50_ms", "p95_ms", "p99_ms", "max_ms")},
         "per_stage": lat["per_stage"],
         "frame_to_command_ms": lat["frame_to_command_ms"],
+        "command_data_age_ms": lat["command_data_age_ms"],
         "detector": report["detector"],
         "hand_bus": report["hand_bus"],
         "startup": report["startup"],
@@ -124,7 +126,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"{doc['source']}: {doc['frames']} frames at {doc['rate_hz']} Hz, budget {doc['budget_ms']:.2f} ms, "
           f"deadline misses {doc['deadline_misses']}, skipped slots {doc['skipped_slots']}")
     print(f"{'stage':<12}{'p50 ms':>10}{'p95 ms':>10}{'p99 ms':>10}{'max ms':>10}")
-    rows = list(doc["per_stage"].items()) + [("frame", doc["frame_ms"]), ("frame->cmd", doc["frame_to_command_ms"])]
+    rows = list(doc["per_stage"].items()) + [("frame", doc["frame_ms"]), ("frame->cmd", doc["frame_to_command_ms"]),
+                                              ("cmd data age", doc["command_data_age_ms"])]
     for name, st in rows:
         print(f"{name:<12}" + "".join(f"{_f(st.get(k)):>10}" for k in ("p50_ms", "p95_ms", "p99_ms", "max_ms")))
     det = doc["detector"]

@@ -107,7 +107,8 @@ class HardwareRig(Rig):
         if self.recording and not self.cfg.hand.port:
             # the emulated hand in its own process, like a real hand's firmware (in this process
             # its pty server would compete with the loop and the detector for the GIL)
-            self.link = HandLink.emulated_process(self.cfg.hand, self.angle_map, seed=0)
+            self.link = HandLink.emulated_process(self.cfg.hand, self.angle_map, seed=0,
+                                                  hand_model=str(self.cfg.sim.hand_model))
         else:
             self.link = HandLink.configured(self.cfg.hand, self.angle_map, source=self.cfg.source)
         self.hand = self.link.hand

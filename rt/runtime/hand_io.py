@@ -22,6 +22,14 @@ Safety rules enforced here, at the moment of writing:
   safe poses (safe_stop, safe_open) are still tried. Real time: a watchdog thread declares
   it while the hand thread waits in its timeouts; lockstep: checked at each cycle. The
   episodes (first unanswered request, declared, back) are kept for report.json ``safety``;
+- late commands (``supersede``, real time): a ``track`` command that the thread takes so late
+  (it was posted while the thread read back) that its write would still be on the bus when
+  the loop's next command comes (``period_ns`` after it was posted, less the write's own
+  duration, a running mean) is *superseded* by that next command (``superseded``): the bus
+  carries a write and two reads, ~6 ms each on an RH56, so at 90 Hz not every command can
+  be written, and writing the fresher one keeps the hand's data age near one write
+  transaction instead of a read plus a write (docs/runtime.md, "The real detector beside a
+  90 Hz loop"). When no newer command comes in that time the waiting one is written;
 - every command that reaches the write is checked against the hand's limits (the angle
   map's range, ``commands_out_of_range``) and, for ``track`` commands, against the frame
   age budget (``stale_written``); both must stay 0 (report.json ``safety``).
@@ -100,9 +108,16 @@ class CommandMailbox:
         self._pending: HandCommand | None = None
         self.posted = 0
         self.overwritten = 0
+        self._last_track_ns = -1
+        self.track_gap_ns = 0.0  # running mean of the interval between posted track commands
 
     def post(self, cmd: HandCommand) -> None:
         with self._cond:
+            if cmd.kind == "track":
+                if 0 <= self._last_track_ns < cmd.created_ns:
+                    gap = float(cmd.created_ns - self._last_track_ns)
+                    self.track_gap_ns = gap if self.track_gap_ns <= 0 else 0.9 * self.track_gap_ns + 0.1 * gap
+                self._last_track_ns = cmd.created_ns
             if self._pending is not None:
                 self.overwritten += 1
             self._pending = cmd
@@ -176,6 +191,8 @@ class HandIO:
         bus_lost_ms: float = 0.0,
         limits: tuple[np.ndarray, np.ndarray] | None = None,
         stale_ns: int | None = None,
+        supersede: bool = False,
+        period_ns: int = 0,
     ) -> None:
         self.hand = hand
         self.thread_init = thread_init  # run first in the hand thread (e.g. SCHED_FIFO)
@@ -234,6 +251,11 @@ class HandIO:
         self._limits = None if limits is None else (np.asarray(limits[0], dtype=float) - 1e-9,
                                                     np.asarray(limits[1], dtype=float) + 1e-9)
         self.stale_ns = int(max_age_ns if stale_ns is None else stale_ns)
+        # supersede a track command taken too late to write before the next (module docstring)
+        self.supersede = bool(supersede)
+        self.period_ns = max(0, int(period_ns))
+        self.superseded = 0
+        self._write_est_ns = 0.0  # running mean of a write's duration (first: the first write's)
         self.out_of_range = 0
         self.stale_written = 0
         # preallocated logs
@@ -242,6 +264,8 @@ class HandIO:
         self.w_seq = committed(cap, dtype=np.int64)
         self.w_frame_ns = committed(cap, dtype=np.int64)
         self.w_write_ns = committed(cap, dtype=np.int64)
+        self.w_post_ns = committed(cap, dtype=np.int64)  # HandCommand.created_ns (posted)
+        self.w_start_ns = committed(cap, dtype=np.int64)  # the write began (the bus was free)
         self.w_kind = committed(cap, dtype=np.int8)
         self.w_count = 0
         self.r_t_ns = committed(cap, dtype=np.int64)
@@ -313,7 +337,30 @@ class HandIO:
             cmd = self.mailbox.take(self.poll_s)
             if not self._running and cmd is None:
                 break
-            self._cycle(cmd)
+            self._cycle(self._freshest(cmd))
+
+    def _freshest(self, cmd: HandCommand | None) -> HandCommand | None:
+        """``cmd``, or the loop's next command when writing ``cmd`` now would still take the
+        bus when that next one is expected (``supersede``; module docstring). The next one is
+        expected one post interval (the mailbox's running mean, at least ``period_ns``: a loop
+        without a new camera frame every tick posts less often) after ``cmd``; a write that
+        cannot fit between two posts anyway is never held back. When the next one does not
+        come, ``cmd`` goes to the write (where the frame-age rule may still drop it)."""
+        if cmd is None or cmd.kind != "track":
+            return cmd
+        interval = max(float(self.period_ns), self.mailbox.track_gap_ns)
+        if not self.supersede or self.period_ns <= 0 or self._write_est_ns <= 0 or self._write_est_ns >= interval:
+            return cmd
+        now = self.clock.now_ns()
+        next_post = cmd.created_ns + interval
+        if next_post - now >= self._write_est_ns:
+            return cmd  # the write ends before the next command comes
+        newer = self.mailbox.take((next_post - now + 1e6) * 1e-9)  # None: write cmd (or drop it, stale)
+        if newer is None:
+            return cmd
+        if newer.kind == "track":
+            self.superseded += 1
+        return newer
 
     def cycle(self) -> None:
         """One bus cycle with the newest pending command (lockstep mode)."""
@@ -444,6 +491,8 @@ class HandIO:
             self._bus_error("write", exc)
             return False
         self._op_ok()
+        dur = self.clock.now_ns() - now
+        self._write_est_ns = float(dur) if self._write_est_ns <= 0 else 0.9 * self._write_est_ns + 0.1 * dur
         if cmd.kind == "track" and now - cmd.frame_time_ns > self.stale_ns:
             self.stale_written += 1
             if self.stale_written <= 100:
@@ -455,6 +504,8 @@ class HandIO:
         self.w_seq[i] = cmd.seq
         self.w_frame_ns[i] = cmd.frame_time_ns
         self.w_write_ns[i] = written
+        self.w_post_ns[i] = cmd.created_ns
+        self.w_start_ns[i] = now
         self.w_kind[i] = KIND_CODE[cmd.kind]
         self.w_count += 1
         self.writes += 1
@@ -562,6 +613,8 @@ class HandIO:
             "seq": self.w_seq[idx],
             "frame_ns": self.w_frame_ns[idx],
             "write_ns": self.w_write_ns[idx],
+            "post_ns": self.w_post_ns[idx],
+            "start_ns": self.w_start_ns[idx],
             "kind": self.w_kind[idx],
         }
 
@@ -580,6 +633,31 @@ class HandIO:
         sel = w["kind"] == KIND_CODE["track"]
         return (w["write_ns"][sel] - w["frame_ns"][sel]) * 1e-6
 
+    def command_path_ms(self) -> dict[str, np.ndarray]:
+        """Frame-to-command of every written ``track`` command in its three parts (ms):
+        ``to_post`` (frame capture -> the loop posted the command), ``bus_wait`` (posted -> the
+        hand thread began the write: the bus was busy reading back) and ``write`` (the write
+        transaction, SPEED_SET included when it went first)."""
+        w = self.written()
+        sel = w["kind"] == KIND_CODE["track"]
+        f, p, b, e = (w[k][sel] for k in ("frame_ns", "post_ns", "start_ns", "write_ns"))
+        return {"to_post": (p - f) * 1e-6, "bus_wait": (b - p) * 1e-6, "write": (e - b) * 1e-6}
+
+    def command_data_age_ms(self, step_ms: float = 1.0) -> np.ndarray:
+        """How old the frame behind the hand's newest written ``track`` command is, sampled
+        every ``step_ms`` from the first such write to the last (ms): what the hand acts on,
+        so writing fewer, fresher commands cannot flatter it the way frame-to-command alone can."""
+        w = self.written()
+        sel = w["kind"] == KIND_CODE["track"]
+        wn, fn = w["write_ns"][sel], w["frame_ns"][sel]
+        if len(wn) < 2:
+            return np.zeros(0)
+        order = np.argsort(wn, kind="stable")
+        wn, fn = wn[order], fn[order]
+        t = np.arange(wn[0], wn[-1], int(step_ms * 1e6), dtype=np.int64)
+        i = np.searchsorted(wn, t, side="right") - 1
+        return (t - fn[i]) * 1e-6
+
     def stats(self) -> dict:
         out: dict[str, Any] = {
             "cycles": self.cycles,
@@ -589,6 +667,7 @@ class HandIO:
             "posted": self.mailbox.posted,
             "overwritten": self.mailbox.overwritten,
             "stale_dropped": self.stale_dropped,
+            "superseded": self.superseded,
             "rejected": self.rejected,
             "errors": self.errors,
             "faults": self.faults,

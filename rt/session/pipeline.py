@@ -117,7 +117,8 @@ class Pipeline:
                 return apply_sched_fifo(True, int(cfg.loop.sched_priority))
         self.hand_io = HandIO(self.hand, clock, max_age_ns=self.monitor.budget_ns, events=events, lockstep=self.lockstep,
                               poll_s=2.0 / rate_hz,  # commands pace the bus; poll only when they stop
-                              thread_init=fifo, bus_lost_ms=float(cfg.hand.bus_lost_ms))
+                              thread_init=fifo, bus_lost_ms=float(cfg.hand.bus_lost_ms),
+                              supersede=bool(cfg.hand.supersede_late_commands), period_ns=int(period))
         self.camera_hold = CameraHoldMeter(period)  # report.json safety.camera_loss_to_hold_ms
         self.tracker = MarkerTracker(intr.width, intr.height)
         try:

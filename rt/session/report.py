@@ -101,6 +101,8 @@ def build_report(session: Session, pipe: Pipeline | None, jitter: dict, selftest
         "host_frame_ms": percentiles(host_frame_ms(pipe)),
         # a simulated clock's frame-to-command time is its tick lead, a constant: not reported
         "frame_to_command_ms": None if wall_timing else percentiles(f2c),
+        # the age of the frame behind the hand's newest command, over time (1 ms samples)
+        "command_data_age_ms": None if wall_timing else percentiles(pipe.hand_io.command_data_age_ms()),
         "misses_by_stage": mon.summary()["misses_by_stage"],
         "frames_without_new_camera_frame": pipe.no_frame,
     }
@@ -117,6 +119,9 @@ def build_report(session: Session, pipe: Pipeline | None, jitter: dict, selftest
         "commands_posted": io["posted"],
         "commands_overwritten": io["overwritten"],
         "stale_dropped": io["stale_dropped"],
+        "commands_superseded": io["superseded"],
+        # frame-to-command in parts (real time; hand_io.command_path_ms): p50/p99 of each
+        "command_path_ms": None if wall_timing else {k: percentiles(v) for k, v in pipe.hand_io.command_path_ms().items()},
         "rejected": io["rejected"],
         "faults": io["faults"],
         "readbacks": io["reads"],
