@@ -182,7 +182,9 @@ def test_record_a_realsense_recording_through_real_pyrealsense2(tmp_path: Path, 
     out = tmp_path / "out"
     assert main(["record", "--out", str(out), "--bag", str(bag)]) == 0  # --bag alone selects the bag source
     summary = json.loads(capsys.readouterr().out)
-    assert summary["frames"] >= 5 and summary["intrinsics"]["fx"] == pytest.approx(380.0)
+    # librealsense's syncer may pair the first or last of the 6 recorded framesets late (seen once
+    # under load): at least 4 come through, each checked below
+    assert summary["frames"] >= 4 and summary["intrinsics"]["fx"] == pytest.approx(380.0)
     assert "RealSense recording" in summary["source"]
     back = _read_all(out)
     assert len(back) == summary["frames"]

@@ -30,7 +30,7 @@ from rt.errors import ProsthandError
 __all__ = ["add_arguments", "close_listeners", "listeners_from_args", "recorder_for", "viewer_for"]
 
 
-def recorder_for(path: str | Path, *, image_hz: float | None = 30.0, depth: bool = True, **kw: Any) -> Any:
+def recorder_for(path: str | Path, *, image_hz: float | None = 15.0, depth: bool = True, **kw: Any) -> Any:
     """The MCAP recorder listener writing ``path`` (``.mcap``); the file is created now."""
     from rt.record.mcap_recorder import McapRecorder
 
@@ -62,8 +62,9 @@ def add_arguments(p: argparse.ArgumentParser, *, view: bool = False) -> None:
     g.add_argument("--record", type=Path, default=None, metavar="FILE.mcap",
                    help="write the session to an MCAP file (Foxglove opens it; profile/library --recording read it "
                    "back): camera, detections, objects, wrist, intent, library entry, angles, forces, events, trials")
-    g.add_argument("--record-image-hz", type=float, default=30.0, metavar="HZ",
-                   help="camera frames recorded per second (default 30; 0: none)")
+    g.add_argument("--record-image-hz", type=float, default=15.0, metavar="HZ",
+                   help="camera frames recorded per second (default 15, the detector's rate; 30 costs ~1.5 ms "
+                   "of frame-to-command p99 at 90 Hz on 2 cores, docs/recording.md; 0: none)")
     g.add_argument("--record-no-depth", action="store_true",
                    help="record colour only (smaller; the file then cannot be replayed as a camera)")
     if view:
