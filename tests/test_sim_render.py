@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from rt.sim import render
+from rt.sim import render, render_reference
 from rt.sim.d455 import (
     NoiseTables,
     SensorModel,
@@ -69,8 +69,8 @@ def test_kernels_equal_numpy_reference_rays() -> None:
     ])
     hit = r.idbuf[pix[:, 1], pix[:, 0]]
     assert len(set(hit.tolist()) & {0, 1, 2, 3, 4, 100}) >= 5, "the test rays must hit most primitives"
-    init = render.background_numpy(rot_wc, pos, INTR.fx, INTR.fy, INTR.ppx, INTR.ppy, r.env, r.env_bgr, pix)
-    z, ids, bgr = render.raycast_rays_numpy(r.cam, r.n, pix, INTR.fx, INTR.fy, INTR.ppx, INTR.ppy,
+    init = render_reference.background_numpy(rot_wc, pos, INTR.fx, INTR.fy, INTR.ppx, INTR.ppy, r.env, r.env_bgr, pix)
+    z, ids, bgr = render_reference.raycast_rays_numpy(r.cam, r.n, pix, INTR.fx, INTR.fy, INTR.ppx, INTR.ppy,
                                             r.to_light_cam, r.ambient, init)
     zk = r.zbuf[pix[:, 1], pix[:, 0]]
     np.testing.assert_array_equal(np.isinf(z), np.isinf(zk))
