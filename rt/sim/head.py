@@ -90,6 +90,10 @@ class HeadMotion:
         rest = scene.REST_GAZE - scene.CAMERA_POS
         fwd = np.array([rest[0], 0.0, rest[2]])
         self._back = -fwd / np.linalg.norm(fwd)  # horizontal, from the camera toward the neck
+        # the last pose and what it was computed from (gaze point bytes, yaw and pitch offsets)
+        self._pose_key: tuple[bytes, float, float] | None = None
+        self._pose_rot = np.eye(3)
+        self._pose_pos = scene.CAMERA_POS.copy()
 
     def _draws(self, index: int, serial: int) -> None:
         if self._key == (index, serial):
@@ -128,8 +132,11 @@ class HeadMotion:
              serial: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """(rot_wc, camera centre) at trial time ``tl``."""
         gaze = self.gaze_point(tl, onset_s, goal_world)
-        d = gaze - scene.CAMERA_POS
         dyaw, dpitch = self.offsets_rad(tl, onset_s, duration_s, index, serial)
+        key = (gaze.tobytes(), dyaw, dpitch)
+        if key == self._pose_key:  # the head holds still (most of a trial): the same pose, bit for bit
+            return self._pose_rot.copy(), self._pose_pos.copy()
+        d = gaze - scene.CAMERA_POS
         pos = scene.CAMERA_POS.copy()
         if dyaw != 0.0 or dpitch != 0.0:
             yaw, pitch = yaw_pitch_of(d / np.linalg.norm(d))
@@ -140,4 +147,5 @@ class HeadMotion:
             rest = look_at(scene.CAMERA_POS, scene.REST_GAZE)
             pivot = scene.CAMERA_POS + self.params.pivot_m * self._back
             pos = pivot + rot @ (rest.T @ (scene.CAMERA_POS - pivot))
+        self._pose_key, self._pose_rot, self._pose_pos = key, rot.copy(), pos.copy()
         return rot, pos
