@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 
 from rt.perception.box_tracker import BoxTracker
+from rt.perception.detection_agreement import box_iou
 
 MATCH_IOU = 0.5  # a found object takes the track whose box (at this result) overlaps it this much
 
@@ -48,16 +49,6 @@ class SharedTracker:
     def clear(self) -> None:
         with self.lock:
             self.tracker.clear()
-
-
-def _iou(a: Sequence[float], b: np.ndarray) -> float:
-    iw = min(a[2], b[2]) - max(a[0], b[0])
-    ih = min(a[3], b[3]) - max(a[1], b[1])
-    if iw <= 0 or ih <= 0:
-        return 0.0
-    inter = iw * ih
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
 
 
 class TrackingFrame:
@@ -153,7 +144,7 @@ class TrackingFrame:
                 for i in range(n):
                     if abs(bt.t_last[i] - t_ref) > 1e-9:
                         continue
-                    iou = _iou(f.box, bt.boxes[i])
+                    iou = box_iou(f.box, bt.boxes[i])
                     if iou >= best_iou:
                         best, best_iou = i, iou
                 if best >= 0:
