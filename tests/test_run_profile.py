@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 
+import pytest
+
 from rt.cli import main
 from rt.runtime.clock import SimClock
 from rt.sim.camera import SimCamera
@@ -31,6 +33,12 @@ def test_profile_on_a_folder_recording(tmp_path, capsys):
     assert doc["host"]["cores"] >= 1 and doc["host"]["cpu_model"]
     assert doc["detector"]["runs"] >= 1 and doc["detector"]["simulated"] is False
     assert doc["frame_to_command_ms"]["n"] > 0  # the hand got commands (semi-fist in INTENT)
+    # frame-to-command in its parts adds up, per command, to the whole
+    path = doc["hand_bus"]["command_path_ms"]
+    assert path["to_post"]["n"] == path["bus_wait"]["n"] == path["write"]["n"] == doc["frame_to_command_ms"]["n"]
+    parts = sum(path[k]["mean_ms"] for k in ("to_post", "bus_wait", "write"))
+    assert parts == pytest.approx(doc["frame_to_command_ms"]["mean_ms"], abs=0.01)
+    assert path["write"]["p50_ms"] > 0 and doc["command_data_age_ms"]["n"] > 0
     assert (out / "latency.png").exists() and json.loads((out / "profile.json").read_text())["frames"] == doc["frames"]
     assert set(doc["per_stage"]) >= {"acquire", "objects", "marker", "intent", "control", "command"}
 

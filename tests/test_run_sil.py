@@ -89,6 +89,7 @@ def test_intent_and_grasps(sil_report):
     # a simulated clock reports the host's compute time, never a latency it cannot measure
     lat = r["latency"]
     assert lat["simulated_clock"] is True and lat["frame_to_command_ms"] is None
+    assert lat["command_data_age_ms"] is None and hb["command_path_ms"] is None
     assert lat["host_frame_ms"]["n"] == lat["frames"] and 0 < lat["host_frame_ms"]["p50_ms"] < lat["host_frame_ms"]["max_ms"]
 
 
