@@ -613,3 +613,22 @@ def test_profile_takes_the_fault_flags_and_reports_safety(tmp_path, capsys):
     assert s["commands_out_of_range"] == 0 and s["stale_commands"] == 0 and doc["stopped_reason"] is None
     inj = s["faults_seen"]["injected"]
     assert inj["bus"]["dropped"] > 0 and inj["detector"]["stalls"] == inj["detector"]["runs"] > 0
+
+
+def test_camera_hold_meter_learns_a_slower_camera_and_still_sees_a_blackout():
+    period = 11_111_111  # a 90 Hz loop
+    cam = 66_666_667  # a 15 Hz recording
+    m = CameraHoldMeter(period)
+    t = 0
+    for k in range(200):  # 200 ticks: a new frame every 6th, held (no command) in between
+        t = k * period + 1_000_000
+        m.tick(t, k % 6 == 0, (k // 6) * cam, k % 6 == 0)
+    early = m.losses
+    assert m.interval_ns == pytest.approx(cam, rel=0.05)
+    for k in range(200, 300):
+        t = k * period + 1_000_000
+        m.tick(t, k % 6 == 0, (k // 6) * cam, k % 6 == 0)
+    assert m.losses == early  # once learned, the gaps of a 15 Hz camera are no loss
+    for k in range(300, 360):  # a blackout: no frame for 60 ticks
+        m.tick(k * period + 1_000_000, False, 0, False)
+    assert m.losses == early + 1 and m.in_loss

@@ -2,7 +2,10 @@
 
 ``CameraHoldMeter`` watches the loop's command stage: per frame, whether the stage had a new
 camera frame and whether it posted a tracking command. A *camera loss* starts when the next
-frame was due (the newest frame's capture time + the camera period) and has not come; the
+frame was due (the newest frame's capture time + the camera's frame interval: the loop
+period, or the camera's own longer interval, learned as the median of the last 15 intervals
+between new frames, so a 30 Hz camera or a 15 Hz recording under a 90 Hz loop is not a
+loss at every tick without a frame) and has not come; the
 hold is the first loop frame from then on that posted no command (the hand keeps its last
 command). ``camera_loss_to_hold_ms`` is the worst of those delays over the session (a
 pipeline that went on commanding from an old frame would show here, and in
@@ -15,10 +18,19 @@ hand thread (``rt.runtime.hand_io``), where the commands are written.
 
 from __future__ import annotations
 
+import numpy as np
+
+MAX_INTERVAL_NS = 250_000_000  # a longer gap between frames is a loss, never the camera's cadence
+GAP_WINDOW = 15  # the camera's interval: the median of this many recent gaps between frames
+
 
 class CameraHoldMeter:
     def __init__(self, period_ns: int) -> None:
         self.period_ns = int(period_ns)
+        self.interval_ns = float(period_ns)  # the camera's frame interval (learned; >= the loop period)
+        self._gaps = np.zeros(GAP_WINDOW, dtype=np.int64)
+        self._scratch = np.zeros(GAP_WINDOW, dtype=np.int64)
+        self._n_gaps = 0
         self.last_frame_ns: int | None = None
         self.last_tick_ns: int | None = None
         self.in_loss = False
@@ -38,12 +50,21 @@ class CameraHoldMeter:
             self.restart()  # the loop stopped between trials
         self.last_tick_ns = now_ns
         if new_frame:
+            if self.last_frame_ns is not None:
+                gap = int(frame_ns) - self.last_frame_ns
+                if 0 < gap <= MAX_INTERVAL_NS:  # not across a blackout
+                    self._gaps[self._n_gaps % GAP_WINDOW] = gap
+                    self._n_gaps += 1
+                    n = min(self._n_gaps, GAP_WINDOW)
+                    self._scratch[:n] = self._gaps[:n]  # in place: no allocation per frame
+                    self._scratch[:n].partition(n // 2)
+                    self.interval_ns = max(float(self.period_ns), float(self._scratch[n // 2]))
             self.last_frame_ns = int(frame_ns)
             self.in_loss = False
             return
         if self.last_frame_ns is None:
             return
-        due = self.last_frame_ns + self.period_ns
+        due = self.last_frame_ns + int(self.interval_ns)
         if now_ns < due:
             return  # the next frame is not due yet
         if posted:
