@@ -90,10 +90,9 @@ class HeadMotion:
         rest = scene.REST_GAZE - scene.CAMERA_POS
         fwd = np.array([rest[0], 0.0, rest[2]])
         self._back = -fwd / np.linalg.norm(fwd)  # horizontal, from the camera toward the neck
-        # the last pose and what it was computed from (gaze point bytes, yaw and pitch offsets)
-        self._pose_key: tuple[bytes, float, float] | None = None
-        self._pose_rot = np.eye(3)
-        self._pose_pos = scene.CAMERA_POS.copy()
+        # the last pose and what it was computed from: (gaze point bytes, yaw, pitch), rot, pos
+        self._pose_cache: tuple[tuple[bytes, float, float] | None, np.ndarray, np.ndarray] = (
+            None, np.eye(3), scene.CAMERA_POS.copy())
 
     def _draws(self, index: int, serial: int) -> None:
         if self._key == (index, serial):
@@ -134,8 +133,9 @@ class HeadMotion:
         gaze = self.gaze_point(tl, onset_s, goal_world)
         dyaw, dpitch = self.offsets_rad(tl, onset_s, duration_s, index, serial)
         key = (gaze.tobytes(), dyaw, dpitch)
-        if key == self._pose_key:  # the head holds still (most of a trial): the same pose, bit for bit
-            return self._pose_rot.copy(), self._pose_pos.copy()
+        cached = self._pose_cache  # one attribute, swapped whole: the camera and loop threads both call this
+        if cached[0] == key:  # the head holds still (most of a trial): the same pose, bit for bit
+            return cached[1].copy(), cached[2].copy()
         d = gaze - scene.CAMERA_POS
         pos = scene.CAMERA_POS.copy()
         if dyaw != 0.0 or dpitch != 0.0:
@@ -147,5 +147,5 @@ class HeadMotion:
             rest = look_at(scene.CAMERA_POS, scene.REST_GAZE)
             pivot = scene.CAMERA_POS + self.params.pivot_m * self._back
             pos = pivot + rot @ (rest.T @ (scene.CAMERA_POS - pivot))
-        self._pose_key, self._pose_rot, self._pose_pos = key, rot.copy(), pos.copy()
+        self._pose_cache = (key, rot.copy(), pos.copy())
         return rot, pos
