@@ -27,6 +27,7 @@ ORDER = [
     ("bench_sim_render.py", []),
     ("bench_runtime.py", ["--minutes", "1"]),
     ("bench_record.py", ["--pairs", "2"]),
+    ("bench_realpath.py", ["--runs", "1"]),
 ]
 
 
