@@ -173,3 +173,37 @@ def test_gravity_frame_reset_and_no_imu():
     assert ho.update(ImuSamples(np.zeros((0, 4)), np.array([[0.3, *acc[0, 1:]]])), 0.3)
     np.testing.assert_allclose(ho.R, r, atol=1e-12)  # re-anchored at the next accelerometer sample
     assert ho.resets == 1
+
+
+def test_still_head_imu_fast_path_gives_the_same_bits():
+    """A head that holds still: the IMU's truth computed once gives every sample's bits, and
+    the world only takes that path where the head really holds still."""
+    from rt.perception.head_motion import cross3
+
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        a, b = rng.normal(size=3), rng.normal(size=3)
+        assert np.array_equal(cross3(a, b), np.cross(a, b))
+    for motion in ("gaze", "look_around", "still"):
+        w = SimWorld(seed=2, head=HeadParams(motion=motion))
+        w.new_trial(0, 0.0)
+        tr = w._t()
+
+        def pose_at(t: float, w: SimWorld = w):
+            p = w.camera_pose_at(t)
+            return p.rot_wc, p.pos
+
+        seen_still = seen_moving = 0
+        for k in range(int(tr.spec.start_time_s * 30) + 1, int((tr.spec.start_time_s + 6.0) * 30)):
+            t0, t1 = k / 30.0, (k + 1) / 30.0
+            loc0, loc1 = w._local(t0) - 0.02, w._local(t1) + 0.02
+            still = w.head.still_between(loc0, loc1, tr.plan.onset_s, tr.plan.duration_s)
+            slow = w.imu.samples(pose_at, t0, t1)
+            if still:
+                fast = w.imu.samples(pose_at, t0, t1, still=True)
+                assert np.array_equal(fast.gyro, slow.gyro) and np.array_equal(fast.accel, slow.accel)
+                seen_still += 1
+            else:
+                seen_moving += 1
+            assert np.array_equal(w.imu_between(t0, t1).gyro, slow.gyro)
+        assert seen_still > 0 and (motion == "still" or seen_moving > 0)

@@ -50,6 +50,14 @@ from rt.camera.base import ImuSamples
 G = 9.80665
 
 
+def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """``np.cross`` of two 3-vectors (the same products and differences: the same bits)
+    without its axis handling (~30 us a call; this runs per accelerometer sample)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
+
+
 def rotation_exp(wx: float, wy: float, wz: float) -> np.ndarray:
     """exp([w]x) (Rodrigues) of a rotation vector (rad)."""
     th = math.sqrt(wx * wx + wy * wy + wz * wz)
@@ -76,7 +84,7 @@ def gravity_frame(accel: np.ndarray) -> np.ndarray:
         z = np.array([0.0, 1.0, 0.0]) - down[1] * down
         nz = np.linalg.norm(z)
     z = z / nz
-    x = np.cross(down, z)
+    x = cross3(down, z)
     return np.stack([x, down, z])  # rows: T's axes in camera coordinates
 
 
@@ -159,7 +167,7 @@ class HeadOrientation:
         v_meas = -a / n  # gravity (down) measured, camera axes
         v_pred = self.R[1]  # T's down in camera axes (row 1 of R)
         k = min(1.0, dt / self.tilt_tau_s)
-        e = np.cross(v_meas, v_pred)
+        e = cross3(v_meas, v_pred)
         self.R = self.R @ rotation_exp(k * e[0], k * e[1], k * e[2])
         if self.tilt_bias_tau_s > 0.0:
             # steady state: e = -bias x tilt_tau (the part of the bias gravity can see)

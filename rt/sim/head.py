@@ -127,6 +127,24 @@ class HeadMotion:
             pitch += a * (math.sin(2 * math.pi * 0.47 * tl + ph[2]) + math.sin(2 * math.pi * 1.07 * tl + ph[3]))
         return yaw, pitch
 
+    def still_between(self, tl0: float, tl1: float, onset_s: float, duration_s: float) -> bool:
+        """True when ``pose`` gives the same bits at every trial time in [tl0, tl1]: no sway,
+        and the interval lies wholly before, or wholly after, the gaze turn and outside the
+        glance (min-jerk and out-and-back profiles are exactly 0 or 1 there)."""
+        p = self.params
+        if p.sway_deg > 0.0:
+            return False
+        if p.motion == "still":
+            return True
+        g0 = onset_s - GAZE_LEAD_S
+        if not (tl1 <= g0 or tl0 >= g0 + GAZE_TURN_S):
+            return False
+        if p.motion == "look_around":
+            l0 = onset_s + p.look_at * duration_s
+            if not (tl1 <= l0 or tl0 >= l0 + p.look_s):
+                return False
+        return True
+
     def pose(self, tl: float, onset_s: float, duration_s: float, goal_world: np.ndarray, index: int,
              serial: int = 0) -> tuple[np.ndarray, np.ndarray]:
         """(rot_wc, camera centre) at trial time ``tl``."""

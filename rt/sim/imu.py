@@ -82,6 +82,9 @@ def rotation_vector(r: np.ndarray) -> np.ndarray:
     return v * (angle / (2.0 * math.sin(angle)))
 
 
+STILL_MARGIN_S = 0.02  # samples' truth reads the pose this far around them, at most (h = 1 ms, 5 ms)
+
+
 def _quantise(x: np.ndarray, lsb: float) -> np.ndarray:
     return x if lsb <= 0.0 else np.round(x / lsb) * lsb
 
@@ -122,20 +125,31 @@ class SimImu:
         acc = (pp - 2.0 * p + pm) / (h * h)
         return r.T @ (acc - np.array([0.0, G, 0.0]))
 
-    def samples(self, pose_at: Callable[[float], tuple[np.ndarray, np.ndarray]], t0: float, t1: float) -> ImuSamples:
+    def samples(self, pose_at: Callable[[float], tuple[np.ndarray, np.ndarray]], t0: float, t1: float,
+                still: bool = False) -> ImuSamples:
         """The samples with ``t0 < t <= t1`` (session time, s); ``t0 = -inf``: only the latest
-        of each stream up to ``t1`` (a camera's first frame)."""
+        of each stream up to ``t1`` (a camera's first frame). ``still``: the caller knows that
+        ``pose_at`` gives the same bits at every time the samples need (their times +-
+        ``STILL_MARGIN_S``): the truth is then computed once, from that one pose, with the
+        same arithmetic as per sample (so the samples are the same bits either way)."""
         p = self.params
         out = []
-        for rate, truth, bias, noise, lsb in (
+        fixed: dict[int, np.ndarray] = {}
+        if still:
+            r, pos = pose_at(t1)
+            fixed[0] = rotation_vector(r.T @ r) / (2.0 * 1e-3)
+            h = 5e-3
+            fixed[1] = r.T @ ((pos - 2.0 * pos + pos) / (h * h) - np.array([0.0, G, 0.0]))
+        for stream, (rate, truth, bias, noise, lsb) in enumerate((
             (p.gyro_hz, self.angular_velocity, self.gyro_bias, self._gyro_noise, p.gyro_lsb),
             (p.accel_hz, self.specific_force, self.accel_bias, self._accel_noise, p.accel_lsb),
-        ):
+        )):
             ks = self._indices(t0, t1, rate)
             arr = np.empty((len(ks), 4))
             for j, k in enumerate(ks):
                 t = k / rate
                 arr[j, 0] = t
-                arr[j, 1:] = _quantise(truth(pose_at, t) + bias + noise[k % TABLE], lsb)
+                value = fixed[stream] if still else truth(pose_at, t)
+                arr[j, 1:] = _quantise(value + bias + noise[k % TABLE], lsb)
             out.append(arr)
         return ImuSamples(out[0], out[1])

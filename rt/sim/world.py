@@ -28,7 +28,7 @@ from rt.sim.d455 import (
     table_starts,
 )
 from rt.sim.head import HeadMotion, HeadParams
-from rt.sim.imu import ImuParams, SimImu
+from rt.sim.imu import STILL_MARGIN_S, ImuParams, SimImu
 from rt.sim.objects import CLASSES, approach_frame, grip_point_local, object_size
 from rt.sim.reach import (
     HumanReachParams,
@@ -346,7 +346,12 @@ class SimWorld:
             pose = self.camera_pose_at(t)
             return pose.rot_wc, pose.pos
 
-        return self.imu.samples(pose_at, t0, t1)
+        tr = self._t()
+        # the samples' times (t0, t1] (t0 = -inf: the latest of each stream, < 0.02 s before t1)
+        lo = (t0 if math.isfinite(t0) else t1 - 0.02) - STILL_MARGIN_S
+        still = self.head.still_between(self._local(lo), self._local(t1 + STILL_MARGIN_S), tr.plan.onset_s,
+                                        tr.plan.duration_s)
+        return self.imu.samples(pose_at, t0, t1, still=still)
 
     def wrist_at(self, t: float) -> np.ndarray:
         """Wrist joint centre in the current camera frame (m)."""
