@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 
 from rt.errors import ProsthandError
+from rt.rigs.hand_link import ReadBackModel
 
 
 def child_main(argv: list[str] | None = None) -> int:  # pragma: no cover - runs in the child
@@ -64,40 +65,20 @@ def child_main(argv: list[str] | None = None) -> int:  # pragma: no cover - runs
     return 0
 
 
-class _Params:
-    stall_force_raw = 1000.0  # HandModelParams default: the motor cannot push harder
-
-
-class ModelProxy:
+class ModelProxy(ReadBackModel):
     """Forwards ``set_contact`` to the child's ``HandModel`` (NaN = no contact for a DOF).
 
     The world also reads the model's ``angle`` and ``force`` (register units) under its
     ``lock``; across the process boundary these come from the latest read-back over the bus
     (``state_source() -> (angle_raw[6], force_raw[6])``, set by the session), at most one bus
-    cycle old.
+    cycle old (``ReadBackModel``).
     """
 
-    params = _Params()
-
     def __init__(self, proc: subprocess.Popen) -> None:
+        super().__init__()
         self._proc = proc
         self._lock = threading.Lock()
-        self.lock = threading.RLock()
-        self.state_source: Any = None
         self.sent = 0
-
-    def _state(self) -> tuple[np.ndarray, np.ndarray]:
-        if self.state_source is None:
-            return np.full(6, 1000.0), np.zeros(6)
-        return self.state_source()
-
-    @property
-    def angle(self) -> np.ndarray:
-        return self._state()[0]
-
-    @property
-    def force(self) -> np.ndarray:
-        return self._state()[1]
 
     def _send(self, msg: dict) -> None:
         with self._lock:
