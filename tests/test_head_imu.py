@@ -178,7 +178,7 @@ def test_gravity_frame_reset_and_no_imu():
 def test_still_head_imu_fast_path_gives_the_same_bits():
     """A head that holds still: the IMU's truth computed once gives every sample's bits, and
     the world only takes that path where the head really holds still."""
-    from rt.perception.head_motion import cross3
+    from rt.geometry.vectors import cross3
 
     rng = np.random.default_rng(4)
     for _ in range(50):

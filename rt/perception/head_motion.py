@@ -46,16 +46,9 @@ from collections import deque
 import numpy as np
 
 from rt.camera.base import ImuSamples
+from rt.geometry.vectors import cross3
 
 G = 9.80665
-
-
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``np.cross`` of two 3-vectors (the same products and differences: the same bits)
-    without its axis handling (~30 us a call; this runs per accelerometer sample)."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def rotation_exp(wx: float, wy: float, wz: float) -> np.ndarray:

@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from rt.sim.objects import BOX, Primitive, box, capsule, cross3, cylinder, sphere
+from rt.geometry.vectors import cross3
+from rt.sim.objects import BOX, Primitive, box, capsule, cylinder, sphere
 
 PALM_LENGTH = 0.085  # wrist -> MCP line along h
 PALM_HALF_THICK = 0.015  # palm surface offset along n

@@ -37,9 +37,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rt.geometry.vectors import cross3
 from rt.jit import helper, kernel
 from rt.sim import arm
-from rt.sim.objects import CLASSES, cross3
+from rt.sim.objects import CLASSES
 
 N_DOF = 6
 THUMB_BEND, THUMB_ROT, INDEX, MIDDLE = 4, 5, 3, 2

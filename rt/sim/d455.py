@@ -34,8 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from rt.camera.base import Intrinsics
+from rt.geometry.vectors import cross3
 from rt.jit import helper, kernel
-from rt.sim.objects import cross3
 
 D455_FX_640 = 385.0
 D455_FX_848 = 425.0

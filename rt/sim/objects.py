@@ -72,14 +72,6 @@ def _v(x: float, y: float, z: float) -> np.ndarray:
     return np.array([x, y, z], dtype=np.float64)
 
 
-def cross3(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``np.cross`` of two 3-vectors (the same products and differences, so the same
-    bits) without its axis handling, which costs ~30 us a call on a small core."""
-    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
-    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
-    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
-
-
 def sphere(c: np.ndarray, r: float, color: tuple[int, int, int]) -> Primitive:
     return Primitive(SPHERE, c, radius=r, color_bgr=color)
 
