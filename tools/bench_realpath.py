@@ -27,6 +27,9 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT))
+from tools.profile_runs import profile_json  # noqa: E402
+
 CONFIGS = {
     "default": "",
     "no-supersede": "[hand]\nsupersede_late_commands = false\n",
@@ -45,13 +48,10 @@ def record(out: Path, seconds: float = 13.0) -> None:
 
 
 def profile(rec: Path, frames: int, config: Path | None) -> dict:
-    args = ["profile", "--recording", str(rec), "--rate", "90", "--frames", str(frames), "--json"]
+    args = ["--recording", str(rec), "--rate", "90", "--frames", str(frames)]
     if config is not None:
         args += ["--config", str(config)]
-    r = _prosthand(*args)
-    if r.returncode != 0 or not r.stdout.strip():
-        raise SystemExit(f"bench_realpath: profile failed ({r.returncode}): {r.stderr.strip().splitlines()[-1:]}")
-    return json.loads(r.stdout.strip().splitlines()[-1])
+    return profile_json(args, who="bench_realpath")
 
 
 def row(name: str, d: dict) -> dict:

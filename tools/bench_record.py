@@ -15,11 +15,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import subprocess
 import sys
 import tempfile
 import time
 from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tools.profile_runs import profile_json  # noqa: E402
 
 
 def encode_table(n: int = 40) -> list[dict]:
@@ -60,13 +62,10 @@ def encode_table(n: int = 40) -> list[dict]:
 
 
 def profile(record: Path | None, frames: int, rate: int) -> dict:
-    cmd = [sys.executable, "-m", "rt.cli", "profile", "--sim", "--rate", str(rate), "--frames", str(frames), "--json"]
+    args = ["--sim", "--rate", str(rate), "--frames", str(frames)]
     if record is not None:
-        cmd += ["--record", str(record)]
-    res = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    if res.returncode != 0:
-        raise SystemExit(f"profile failed: {res.stderr.strip().splitlines()[-1:]}")
-    return json.loads(res.stdout.splitlines()[-1])
+        args += ["--record", str(record)]
+    return profile_json(args, who="bench_record")
 
 
 def row(doc: dict, mode: str) -> dict:
