@@ -134,12 +134,12 @@ class SimImu:
         same arithmetic as per sample (so the samples are the same bits either way)."""
         p = self.params
         out = []
-        fixed: dict[int, np.ndarray] = {}
+        fixed: tuple[np.ndarray, np.ndarray] | None = None  # (gyro, accel) truth of a still head
         if still:
             r, pos = pose_at(t1)
-            fixed[0] = rotation_vector(r.T @ r) / (2.0 * 1e-3)
             h = 5e-3
-            fixed[1] = r.T @ ((pos - 2.0 * pos + pos) / (h * h) - np.array([0.0, G, 0.0]))
+            fixed = (rotation_vector(r.T @ r) / (2.0 * 1e-3),
+                     r.T @ ((pos - 2.0 * pos + pos) / (h * h) - np.array([0.0, G, 0.0])))
         for stream, (rate, truth, bias, noise, lsb) in enumerate((
             (p.gyro_hz, self.angular_velocity, self.gyro_bias, self._gyro_noise, p.gyro_lsb),
             (p.accel_hz, self.specific_force, self.accel_bias, self._accel_noise, p.accel_lsb),
@@ -149,7 +149,7 @@ class SimImu:
             for j, k in enumerate(ks):
                 t = k / rate
                 arr[j, 0] = t
-                value = fixed[stream] if still else truth(pose_at, t)
+                value = truth(pose_at, t) if fixed is None else fixed[stream]
                 arr[j, 1:] = _quantise(value + bias + noise[k % TABLE], lsb)
             out.append(arr)
         return ImuSamples(out[0], out[1])
