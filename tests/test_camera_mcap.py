@@ -5,6 +5,7 @@ depth exact, index / timestamp / domain kept), the factory, `prosthand record --
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -17,7 +18,7 @@ from rt.camera.open import open_camera, open_recording, recording_kind
 from rt.cli import main
 from rt.errors import CameraEndOfStream, CameraError, InputError
 
-pytest.importorskip("mcap")
+pytest.importorskip("mcap", reason="mcap is a project dependency (pyproject.toml); CI installs it")
 
 INTR = Intrinsics(width=64, height=48, fx=50.5, fy=51.0, ppx=31.5, ppy=23.25, depth_scale=0.0005,
                   coeffs=(0.1, -0.02, 0.001, 0.0, 0.003))
@@ -182,6 +183,8 @@ def test_library_build_cli_runs_the_real_models_on_an_mcap(tmp_path, capsys):
         Detector()
         HandPipeline()
     except ModelError as exc:
+        if os.environ.get("REQUIRE_SHARED_DATA") == "1":
+            pytest.fail(f"the shipped ONNX models must load under REQUIRE_SHARED_DATA=1 (they are in models_onnx/): {exc}")
         pytest.skip(f"shipped ONNX models not available: {exc}")
     mcap = tmp_path / "grasp04.mcap"
     with McapFrameWriter(mcap, GINTR) as rec:

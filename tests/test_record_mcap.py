@@ -15,7 +15,7 @@ import pytest
 from rt.cli import main
 from rt.record.channels import CHANNELS, TOPICS
 
-pytest.importorskip("mcap")
+pytest.importorskip("mcap", reason="mcap is a project dependency (pyproject.toml); CI installs it")
 
 
 @pytest.fixture(scope="module")

@@ -15,7 +15,7 @@ from rt.record.queued import QueuedListener
 from rt.session import RunOptions, Session
 from rt.session.listeners import PipelineListener
 
-pytest.importorskip("mcap")
+pytest.importorskip("mcap", reason="mcap is a project dependency (pyproject.toml); CI installs it")
 
 
 def test_put_drops_and_counts_when_full():
