@@ -68,6 +68,17 @@ def _vec(n: int, lo: float | None = None, hi: float | None = None) -> Callable[[
 NUM = (int, float)
 
 
+def _grip_table(v: Any) -> str | None:
+    for name, x in v.items():
+        if not isinstance(name, str) or not name.strip():
+            return f"class names must be non-empty strings, got {name!r}"
+        if isinstance(x, bool) or not isinstance(x, (int, float)):
+            return f"{name}: must be a number of newtons, got {x!r}"
+        if not math.isfinite(x) or not 0.1 <= x <= 20.0:
+            return f"{name}: must be a finite force in 0.1..20 N, got {x!r}"
+    return None
+
+
 def _input_hw(v: Any) -> str | None:
     if len(v) == 0:
         return None
@@ -183,7 +194,24 @@ SCHEMA: dict[str, dict[str, Key]] = {
                           "Static-MC baseline: the object's final static gesture closed at control.static_speed_deg_s on the "
                           "user's myoelectric trigger; SIL only, where the simulated user selects and triggers)",
                           _choice("sggm", "static-mc")),
-        "force_threshold_n": Key(NUM, 4.0, "grip tightening: lock a DOF at this force (N)", _range(0.0, 20.0)),
+        "force_threshold_n": Key(NUM, 4.0, "the grip target (N): with control.grip_mode squeeze the force the thumb "
+                                 "opposes the fingers with (they share it); with per_dof (the paper's) every DOF locks "
+                                 "at it", _range(0.0, 20.0)),
+        "grip_mode": Key(str, "squeeze", "squeeze (default: control.force_threshold_n is the grip's squeeze, read on the "
+                         "thumb bend, which carries the sum of the opposing fingers' forces; the fingers close at a touch "
+                         "share, then share the target between those in contact, docs/tuning.md) | per_dof (the paper's "
+                         "grip tightening: each DOF locks at control.force_threshold_n, so the thumb reads the fingers' "
+                         "sum)", _choice("squeeze", "per_dof")),
+        "grip_force_by_class": Key(dict, {"bottle": 7.0, "pitcher": 11.0},
+                                   "grip target per object class (N), in place of control.force_threshold_n for that "
+                                   "class (a heavier object needs a firmer squeeze: friction 0.5 holds m g / (2 x 0.5) N; "
+                                   "a 1 l pitcher ~9 N); {} = one target for all", _grip_table),
+        "grip_finger_min_n": Key(NUM, 1.3, "squeeze: a finger's share of the grip target is never below this (N)",
+                                 _range(0.0, 20.0)),
+        "squeeze_travel_deg": Key(NUM, 5.0, "squeeze: a finger in contact is commanded this far past its lock angle "
+                                  "while the firmware's force stop raises it to its share (deg)", _range(0.0, 30.0)),
+        "squeeze_timeout_s": Key(NUM, 1.0, "squeeze: the fingers have this long to reach their share (-> HOLD) (s)",
+                                 _range(0.0, 10.0)),
         "max_force_n": Key(NUM, 0.0, "a locked DOF pushed harder than this (the object pressed into the finger as "
                            "the wrist moves on) yields: its command opens (up to control.yield_rate_deg_s, in proportion to "
                            "the excess) until the "
@@ -358,7 +386,8 @@ def validate(data: dict[str, Any], source: str = "<config>") -> tuple[dict[str, 
     """Merge ``data`` over the defaults; return (sections, problems)."""
     problems: list[str] = []
     merged: dict[str, dict[str, Any]] = {
-        name: {k: (list(key.default) if isinstance(key.default, list) else key.default) for k, key in keys.items()}
+        name: {k: (list(key.default) if isinstance(key.default, list)
+                   else dict(key.default) if isinstance(key.default, dict) else key.default) for k, key in keys.items()}
         for name, keys in SCHEMA.items()
     }
     for section, body in data.items():
@@ -437,4 +466,10 @@ def _toml_value(v: Any) -> str:
         return '"' + v.replace("\\", "\\\\").replace('"', '\\"') + '"'
     if isinstance(v, list):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }" if v else "{}"
     return repr(v)
+
+
+def _toml_key(k: str) -> str:
+    return k if k and all(c.isalnum() or c in "-_" for c in k) else _toml_value(k)

@@ -236,17 +236,22 @@ def test_render_ahead_reaches_the_real_time_sil_camera():
     assert rig.ahead_ns == 12_000_000
 
 
-@pytest.mark.parametrize(("from_target", "expected"), [(False, [250] * 6), (True, None)])
-def test_hand_speed_and_force_limit_are_written_to_the_hand(from_target, expected):
+@pytest.mark.parametrize(("from_target", "mode", "expected"),
+                         [(False, "squeeze", [250] * 6), (True, "per_dof", None), (True, "squeeze", None)])
+def test_hand_speed_and_force_limit_are_written_to_the_hand(from_target, mode, expected):
     """hand.force_limit is FORCE_SET unless control.force_set_from_target derives it from the
-    grip target (control.force_threshold_n through the calibration's force map)."""
+    grip target (control.force_threshold_n through the calibration's force map): every DOF's
+    in per_dof mode; in squeeze mode the thumb's, the fingers closing at the touch share
+    max(G / 4, control.grip_finger_min_n)."""
     from calib.angle_map import AngleMap
     from rt.control.grip import force_limits_raw
 
     cfg, rig = _rig({"hand": {"speed": 400, "force_limit": 250},
-                     "control": {"force_set_from_target": from_target, "force_threshold_n": 3.0}})
+                     "control": {"force_set_from_target": from_target, "force_threshold_n": 3.0, "grip_mode": mode,
+                                 "grip_finger_min_n": 1.1}})
     if expected is None:
-        expected = list(force_limits_raw(AngleMap.load(None), 3.0))
+        target = np.array([3.0] * 6) if mode == "per_dof" else np.array([1.1] * 4 + [3.0] * 2)
+        expected = list(force_limits_raw(AngleMap.load(None), target))
     kept: dict[str, Any] = {}
     rig_open = rig.open
 

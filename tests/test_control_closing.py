@@ -119,11 +119,13 @@ class ManualClock:
         return self.t
 
 
-def grip(tmp_path, two_stage: bool) -> tuple[np.ndarray, GraspController, np.ndarray]:
+def grip(tmp_path, two_stage: bool, mode: str = "per_dof") -> tuple[np.ndarray, GraspController, np.ndarray]:
     """A cup between middle/index and the thumb, 3 deg before the gesture's final angles,
-    rigid-ish (0.5 N per register unit); the wrist is at the cup (D = d_min) from the start.
-    Returns the peak force per DOF over the grip (sampled every 2 ms in the model)."""
-    (tmp_path / "c.toml").write_text(f"[control]\ntwo_stage_closing = {'true' if two_stage else 'false'}\n")
+    rigid-ish (0.5 N per register unit; each DOF its own spring: no squeeze between them);
+    the wrist is at the cup (D = d_min) from the start. Returns the peak force per DOF over
+    the grip (sampled every 2 ms in the model)."""
+    (tmp_path / "c.toml").write_text(f"[control]\ntwo_stage_closing = {'true' if two_stage else 'false'}\n"
+                                     f'grip_mode = "{mode}"\n')
     cfg = load_config(tmp_path / "c.toml")
     clock = ManualClock()
     model = HandModel(HandModelParams(), clock=clock)  # the realistic RH56DFX
@@ -150,6 +152,8 @@ def grip(tmp_path, two_stage: bool) -> tuple[np.ndarray, GraspController, np.nda
         for _ in range(int(6.0 * 30)):
             fb = Feedback(hand.read_angles_rad(), hand.read_forces_n(), None, True, 0.0)
             cmd = ctrl.step(clock.t, wrist, clock.t - 0.004, Committed(), fb)
+            if cmd.force_limits_raw is not None:
+                hand.set_force_limits_raw(cmd.force_limits_raw)
             if cmd.speeds_raw is not None:
                 hand.set_speeds_raw(cmd.speeds_raw)
             if cmd.angles_rad is not None:
@@ -177,3 +181,17 @@ def test_two_stage_closing_grips_at_4_n_without_the_overshoot(tmp_path):
 def test_one_speed_closing_overshoots_on_the_realistic_hand(tmp_path):
     peak, _, _ = grip(tmp_path, two_stage=False)
     assert np.max(peak[2:5]) >= 1.8 * 4.0, peak  # the published 3x at full speed
+
+
+def test_squeeze_mode_shares_the_target_between_the_fingers(tmp_path):
+    """Squeeze mode on the realistic RH56: the two fingers close at their touch share, then
+    go to half the 4 N target each (FORCE_SET written by the controller), the thumb to 4 N;
+    no DOF overshoots its own target by more than the firmware's ~5 % at speed 25."""
+    peak, ctrl, forces = grip(tmp_path, two_stage=True, mode="squeeze")
+    assert list(ctrl.locked) == [False, False, True, True, True, False]
+    np.testing.assert_allclose(ctrl.grip.thresholds_n[2:5], [2.0, 2.0, 4.0])
+    assert ctrl.grip_target_n == 4.0
+    assert np.all(forces[2:4] >= 0.9 * 2.0), forces
+    assert forces[4] >= 0.9 * 4.0, forces
+    assert np.all(peak[2:4] <= 1.1 * 2.0), peak
+    assert peak[4] <= 1.1 * 4.0, peak

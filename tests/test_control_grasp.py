@@ -66,7 +66,10 @@ class SpringHand:
 
 
 def cfg(**over):
-    return load_config(overrides={"control": over} if over else None).control
+    """[control] with ``over``; grip_mode per_dof (the paper's: every DOF locks at
+    force_threshold_n) unless given: the squeeze mode has its own tests below."""
+    over.setdefault("grip_mode", "per_dof")
+    return load_config(overrides={"control": over}).control
 
 
 def committed(target="o0"):

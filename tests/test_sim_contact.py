@@ -206,7 +206,11 @@ def test_digit_closed_before_arrival_is_squeezed_by_the_other_side() -> None:
     model.update()
     forces = amap.forces_n(model.force)
     fingers = [i for i in contact.FINGERS if np.isfinite(c.alpha_rad[i])]
-    assert forces[contact.THUMB_BEND] == pytest.approx(forces[fingers].sum(), rel=0.1)
+    # the balance is in the force each digit pushes with (the spring's, slope x raw); the
+    # readings add each DOF's published calibration offset (thumb +0.38 N, index -0.41 N)
+    push = np.asarray(amap.force_n_per_unit, dtype=float) * model.force
+    assert push[contact.THUMB_BEND] > 1.0
+    assert push[contact.THUMB_BEND] == pytest.approx(push[fingers].sum(), rel=0.02)
     ok, why = w.grasp_success(forces, amap.to_rad(model.angle))
     assert ok, why
 

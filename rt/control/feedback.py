@@ -52,9 +52,13 @@ class Command:
     speeds_raw  SPEED_SET the hand should run at (int [6], 0..1000; the controller's buffer),
                 or None = leave the hand's speed as it is. Written to the hand before the
                 angles (rt.control.closing: two-stage closing)
+    force_limits_raw  FORCE_SET the hand should stop at (int [6], 0..1000; the controller's
+                buffer: the grasp's force targets, rt.control.grip.GripPlan), or None = leave
+                it as it is. Written before the speeds and angles when it changed
     """
 
     angles_rad: np.ndarray | None
     state: str
     events: list[ControlEvent] = field(default_factory=list)
     speeds_raw: np.ndarray | None = None
+    force_limits_raw: np.ndarray | None = None

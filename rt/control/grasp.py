@@ -19,11 +19,26 @@ States (``State``)::
                 contracts further (control.tighten_rate_deg_s), up to
                 control.extra_contraction_deg past a_f, and the DOF is done once it has
                 reached that. All DOFs locked/done, or control.tighten_timeout_s -> HOLD
-                (+ control.approach_extra_s while a free DOF is in the slow approach)
+                (+ control.approach_extra_s while a free DOF is in the slow approach).
+                With control.grip_mode = "squeeze", before HOLD: the n fingers locked at
+                their touch share are raised to the squeeze share (``rt.control.grip.GripPlan``;
+                event ``squeeze``): FORCE_SET goes up and each is commanded
+                control.squeeze_travel_deg past its lock angle, so the firmware's force stop
+                takes it to the share; each locks there (its command staying past the
+                object, where the force stop holds it), all of them or
+                control.squeeze_timeout_s -> HOLD
     HOLD        the final pose; after control.hold_s the event ``grasp_done``
     RELEASE     after ``request_release()``: to control.open_pose; event ``released`` on arrival
     SAFE        after a hand bus error, or an error latched in the hand (feedback.hand_fault:
                 over-current, over-temperature, stall): the open pose, latched until ``reset()``
+
+Grip targets (``rt.control.grip.GripPlan``): "threshold" above is the DOF's force target of
+the committed grasp: control.grip_force_by_class's entry for the object's class, else
+control.force_threshold_n; with control.grip_mode = "per_dof" (the paper's) every DOF's,
+with "squeeze" (default) the thumb bend's, the fingers closing at their touch share (a DOF
+locks at 95 % of its target there: the firmware's stop and the register rounding sit at
+it). ``Command.force_limits_raw`` carries the FORCE_SET of those targets (with
+control.force_set_from_target), which the hand link writes when it changes.
 
 Two-stage closing (control.two_stage_closing, on by default; ``rt.control.closing``): once a
 target is committed, each DOF closes at the hand's speed up to control.approach_zone_deg
@@ -66,7 +81,7 @@ import numpy as np
 from rt.control.anticipation import Lead, Preshape
 from rt.control.closing import TwoStageClosing
 from rt.control.feedback import Command, ControlEvent, Feedback, as_feedback
-from rt.control.grip import force_limits_raw
+from rt.control.grip import FINGERS, GripPlan
 from rt.control.limits import HandLimits, deg_vec, rate_limit_into
 from rt.intent.base import SceneObject
 
@@ -85,8 +100,9 @@ class State(StrEnum):
     SAFE = "SAFE"
 
 
-# per-DOF tightening outcome
-FREE, LOCKED, CONTRACTED = 0, 1, 2
+# per-DOF tightening outcome (SQUEEZING: locked at its touch share, being raised to the squeeze share)
+FREE, LOCKED, CONTRACTED, SQUEEZING = 0, 1, 2, 3
+SQUEEZE_LOCK_FRAC = 0.95  # squeeze mode: a DOF locks at this fraction of its force target
 
 
 class GraspController:
@@ -102,6 +118,11 @@ class GraspController:
         self.hand_side = hand_side
         self.event_log = events  # optional rt.runtime.events.EventLog
         self.force_threshold_n = float(c.force_threshold_n)
+        self.grip = GripPlan(c, angle_map)
+        self._lock_frac = SQUEEZE_LOCK_FRAC if self.grip.mode == "squeeze" else 1.0
+        self.squeeze_travel = math.radians(float(c.squeeze_travel_deg))
+        self.squeeze_timeout_s = float(c.squeeze_timeout_s)
+        self._force_set_dynamic = bool(c.force_set_from_target)
         self.max_force_n = float(c.max_force_n)
         self.yield_rate = math.radians(float(c.yield_rate_deg_s))
         self.extra_rad = math.radians(float(c.extra_contraction_deg))
@@ -123,8 +144,8 @@ class GraspController:
         self.closing = TwoStageClosing(self.limits, int(hand_speed), int(c.approach_speed),
                                        deg_vec(c.approach_zone_deg), float(c.approach_settle_s),
                                        float(c.contact_force_n), enabled=bool(c.two_stage_closing))
-        self.force_limits_raw = (force_limits_raw(angle_map, self.force_threshold_n)
-                                 if bool(c.force_set_from_target) else None)
+        # the FORCE_SET to write at start (before any target: the default grip target's)
+        self.force_limits_raw = self.grip.force_set_raw.copy() if self._force_set_dynamic else None
         # anticipation (rt.control.anticipation): pre-shaping before the commit, F(D) ahead by lead_s
         self.preshape = Preshape(library, self.limits, hand_side, bool(c.preshape), float(c.preshape_from),
                                  float(c.preshape_full), float(c.lead_s))
@@ -167,6 +188,8 @@ class GraspController:
         self._dof_state[:] = FREE
         self._extra[:] = 0.0
         self._yield_reported[:] = False
+        self._squeeze_since: float | None = None
+        self.grip.start(None)
         self.d_m: float | None = None
         self.closing.reset()
         self.preshape.reset()
@@ -210,6 +233,12 @@ class GraspController:
         return out
 
     @property
+    def grip_target_n(self) -> float:
+        """The grip force the committed grasp aims at (N; ``GripPlan.effective_n``; before a
+        commit: the default one)."""
+        return self.grip.effective_n
+
+    @property
     def extra_rad_per_dof(self) -> np.ndarray:
         return self._extra.copy()
 
@@ -245,7 +274,7 @@ class GraspController:
             self._cmd[:] = self.open_pose
             self._have_cmd = True
             self.closing.reset()
-            return Command(self._cmd, self.state.value, events, self.closing.speeds_raw)
+            return Command(self._cmd, self.state.value, events, self.closing.speeds_raw, self._force_set())
 
         if frame_time is None or now - frame_time > self.stale_s:
             if not self._stale_reported:
@@ -295,7 +324,8 @@ class GraspController:
         elif self.state is State.HOLD:
             if not self._done_reported and now - self._state_since >= self.hold_s:
                 self._event(events, now, "grasp_done", locked=self.locked.tolist(),
-                            extra_deg=np.round(np.degrees(self._extra), 3).tolist())
+                            extra_deg=np.round(np.degrees(self._extra), 3).tolist(),
+                            grip_target_n=round(self.grip.effective_n, 3), grip_mode=self.grip.mode)
                 self._done_reported = True
         elif self.state is State.RELEASE:
             self._target[:] = self.open_pose
@@ -316,7 +346,14 @@ class GraspController:
             self._have_cmd = True
         rate_limit_into(self._cmd, self._target, self.max_rate * dt, self._cmd)
         self.limits.clip_into(self._cmd, self._cmd)
-        return Command(self._cmd, self.state.value, events, self.closing.speeds_raw)
+        return Command(self._cmd, self.state.value, events, self.closing.speeds_raw, self._force_set())
+
+    def _force_set(self) -> np.ndarray | None:
+        return self.grip.force_set_raw if self._force_set_dynamic else None
+
+    def _reached(self, j: int, fb: Feedback) -> bool:
+        """DOF j's force has reached its target (the lock rule)."""
+        return bool(fb.forces_n[j] >= self._lock_frac * self.grip.thresholds_n[j])
 
     # -------------------------------------------------------------- the stages
     def _commit(self, events: list[ControlEvent], now: float, committed: str) -> None:
@@ -336,15 +373,24 @@ class GraspController:
         self._dof_state[:] = FREE
         self._extra[:] = 0.0
         self._yield_reported[:] = False
+        self._squeeze_since = None
+        self.grip.start(obj.class_name)
         self._d_ref = math.inf
         self._d_ref_t = now
         self.closing.arm(self.limits.clip_into(self.function.evaluate(self.function.d_min), self._final))
         self._enter(events, now, State.GRASPING, target=committed, class_name=obj.class_name,
-                    entry=res.entry.class_name)
+                    entry=res.entry.class_name, grip_target_n=round(self.grip.target_n, 3))
 
     def _lock(self, events: list[ControlEvent], now: float, j: int, fb: Feedback) -> None:
+        """DOF j has reached its force target. per_dof (the paper's): the command goes to the
+        measured angle. squeeze: the command stays where it is when that is past the measured
+        angle, and the firmware's force stop (FORCE_SET = the target) holds the DOF there:
+        going back to a read-back angle that is a cycle old would give up part of the grip."""
         self._dof_state[j] = LOCKED
-        self._lock_angle[j] = fb.angles_rad[j]
+        a = fb.angles_rad[j]
+        if self.grip.mode == "squeeze" and self.limits.close_sign[j] * (self._cmd[j] - a) > 0.0:
+            a = self._cmd[j]
+        self._lock_angle[j] = a
         self._event(events, now, "dof_locked", dof=j, force_n=round(float(fb.forces_n[j]), 3),
                     angle_deg=round(math.degrees(float(fb.angles_rad[j])), 3), state=self.state.value)
 
@@ -382,7 +428,7 @@ class GraspController:
         self.limits.clip_into(self._target, self._target)
         if fb is not None:
             for j in range(6):
-                if self._dof_state[j] == FREE and fb.forces_n[j] >= self.force_threshold_n:
+                if self._dof_state[j] == FREE and self._reached(j, fb):
                     self._lock(events, now, j, fb)
         for j in range(6):
             if self._dof_state[j] == LOCKED:
@@ -404,12 +450,15 @@ class GraspController:
 
     def _tightening(self, events: list[ControlEvent], now: float, dt: float, fb: Feedback | None) -> None:
         lim = self.limits
+        if self._squeeze_since is not None:
+            self._squeezing(events, now, fb)
+            return
         if fb is not None:
             for j in range(6):
                 st = self._dof_state[j]
                 if st == LOCKED:
                     continue
-                if fb.forces_n[j] >= self.force_threshold_n:
+                if self._reached(j, fb):
                     self._lock(events, now, j, fb)
                     continue
                 if st == CONTRACTED:
@@ -429,9 +478,55 @@ class GraspController:
             else:
                 self._target[j] = self._final[j] + lim.close_sign[j] * self._extra[j]
         lim.clip_into(self._target, self._target)
+        reason: str | None = None
+        detail: dict[str, Any] = {}
         if np.all(self._dof_state != FREE):
-            self._enter(events, now, State.HOLD, reason="all_dofs_done")
+            reason = "all_dofs_done"
         elif now - self._state_since >= self.tighten_timeout_s + (
                 self.approach_extra_s if np.any(self.closing.slow_mask & (self._dof_state == FREE)) else 0.0):
-            self._enter(events, now, State.HOLD, reason="timeout",
-                        free=[int(j) for j in np.flatnonzero(self._dof_state == FREE)])
+            reason = "timeout"
+            detail["free"] = [int(j) for j in np.flatnonzero(self._dof_state == FREE)]
+        if reason is None:
+            return
+        if self._start_squeeze(events, now, reason):
+            self._squeezing(events, now, None)  # this step's targets
+            return
+        self._enter(events, now, State.HOLD, reason=reason, **detail)
+
+    def _start_squeeze(self, events: list[ControlEvent], now: float, reason: str) -> bool:
+        """Squeeze mode: the fingers locked on the object go to their squeeze share, commanded
+        past it (False: per_dof mode, or no finger in contact)."""
+        fingers = [j for j in FINGERS if self._dof_state[j] == LOCKED]
+        if not self.grip.squeeze(fingers):
+            return False
+        for j in fingers:
+            self._dof_state[j] = SQUEEZING
+        self._squeeze_since = now
+        self._event(events, now, "squeeze", fingers=fingers, share_n=round(self.grip.share_n(len(fingers)), 3),
+                    grip_target_n=round(self.grip.effective_n, 3), after=reason)
+        return True
+
+    def _squeezing(self, events: list[ControlEvent], now: float, fb: Feedback | None) -> None:
+        lim = self.limits
+        if fb is not None:
+            for j in range(6):
+                if self._dof_state[j] == SQUEEZING and self._reached(j, fb):
+                    self._lock(events, now, j, fb)  # the command stays past the object (_lock)
+        for j in range(6):
+            st = self._dof_state[j]
+            if st == LOCKED:
+                self._target[j] = self._lock_angle[j]
+            elif st == SQUEEZING:
+                self._target[j] = self._lock_angle[j] + lim.close_sign[j] * self.squeeze_travel
+            else:
+                self._target[j] = self._final[j] + lim.close_sign[j] * self._extra[j]
+        lim.clip_into(self._target, self._target)
+        squeezing = self._dof_state == SQUEEZING
+        if not np.any(squeezing):
+            self._enter(events, now, State.HOLD, reason="squeezed")
+        elif now - self._squeeze_since >= self.squeeze_timeout_s:
+            # still on the object below their share: locked, and the deeper command stays (the
+            # firmware's force stop holds them at FORCE_SET)
+            short = [int(j) for j in np.flatnonzero(squeezing)]
+            self._dof_state[squeezing] = LOCKED
+            self._enter(events, now, State.HOLD, reason="squeeze_timeout", short=short)

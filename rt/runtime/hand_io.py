@@ -74,6 +74,7 @@ KIND_CODE = {k: i for i, k in enumerate(KINDS)}
 class HandLike(Protocol):
     def set_angles_rad(self, a6: np.ndarray) -> Any: ...
     def set_speeds_raw(self, r6: np.ndarray) -> Any: ...
+    def set_force_limits_raw(self, r6: np.ndarray) -> Any: ...
     def read_angles_rad(self) -> np.ndarray: ...
     def read_forces_n(self) -> np.ndarray: ...
     def read_status(self) -> Any: ...
@@ -94,6 +95,9 @@ class HandCommand:
     # SPEED_SET per DOF (int [6]) to write before the angles when it differs from what the
     # hand runs at (two-stage closing); None: leave the hand's speeds as they are
     speeds_raw: np.ndarray | None = None
+    # FORCE_SET per DOF (int [6]) to write first when it differs from what the hand has (the
+    # grasp's force targets, rt.control.grip); None: leave it
+    force_limits_raw: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         if self.kind not in KIND_CODE:
@@ -232,6 +236,8 @@ class HandIO:
         self.last_written: HandCommand | None = None
         self._speeds_sent = np.full(6, -1, dtype=np.int64)  # SPEED_SET last written (-1: unknown)
         self.speed_writes = 0
+        self._forces_sent = np.full(6, -1, dtype=np.int64)  # FORCE_SET last written (-1: unknown)
+        self.force_limit_writes = 0
         self.first_write_boottime_s: float | None = None  # CLOCK_BOOTTIME of the first write
         # bus watchdog (module docstring): -1 = no request waiting for an answer
         self.bus_lost_ns = int(round(float(bus_lost_ms) * 1e6))
@@ -306,6 +312,12 @@ class HandIO:
     # -- loop side -------------------------------------------------------------------------
     def post(self, cmd: HandCommand) -> None:
         self.mailbox.post(cmd)
+
+    def written_at_start(self, force_limits_raw: np.ndarray | None = None) -> None:
+        """FORCE_SET the session wrote to the hand itself before the loop (so the first
+        command does not write the same again)."""
+        if force_limits_raw is not None:
+            self._forces_sent[:] = np.asarray(force_limits_raw, dtype=np.int64)
 
     def feedback(self, out: HandFeedback | None = None) -> HandFeedback:
         """A copy of the latest feedback (into ``out`` when given: no allocation)."""
@@ -450,6 +462,7 @@ class HandIO:
                 self.faulted = True
                 self.faults += 1
                 self._speeds_sent[:] = -1  # unknown after a fault: written again with the next command
+                self._forces_sent[:] = -1
                 self.events.log(self.clock.now_ns(), "hand.bus_fault", consecutive_errors=self.consecutive_errors)
                 self._check_lost(by="bus_fault")  # a confirmed fault is a loss too, if the watchdog was slower
         with self._lock:
@@ -476,6 +489,11 @@ class HandIO:
         waiting = self._busy_since_ns
         self._begin_op()
         try:
+            fl = cmd.force_limits_raw
+            if fl is not None and np.any(fl != self._forces_sent):
+                self.hand.set_force_limits_raw(fl)
+                self._forces_sent[:] = fl
+                self.force_limit_writes += 1
             sp = cmd.speeds_raw
             if sp is not None and np.any(sp != self._speeds_sent):
                 self.hand.set_speeds_raw(sp)
@@ -663,6 +681,7 @@ class HandIO:
             "cycles": self.cycles,
             "writes": self.writes,
             "speed_writes": self.speed_writes,
+            "force_limit_writes": self.force_limit_writes,
             "reads": self.r_count,
             "posted": self.mailbox.posted,
             "overwritten": self.mailbox.overwritten,

@@ -164,9 +164,11 @@ class Pipeline:
         self.est = None
         self.cmd_angles: np.ndarray | None = None
         self.cmd_speeds: np.ndarray | None = None
+        self.cmd_forces: np.ndarray | None = None
         self.cmd_state = "INTENT"
         self._pool = np.zeros((4, 6))
         self._speed_pool = np.zeros((4, 6), dtype=np.int64)
+        self._force_pool = np.zeros((4, 6), dtype=np.int64)
         self._pool_i = 0
         self.full_speed = np.full(6, int(cfg.hand.speed), dtype=np.int64)  # safe poses open at the hand's speed
         self.seq = 0
@@ -415,21 +417,26 @@ class Pipeline:
         self.cmd_state = cmd.state
         self.cmd_angles = cmd.angles_rad
         self.cmd_speeds = getattr(cmd, "speeds_raw", None)
+        self.cmd_forces = getattr(cmd, "force_limits_raw", None)
         for ev in cmd.events:
             self.trials.control_event(ev)
 
-    def _next_buffer(self, src: np.ndarray, speeds: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None]:
-        """Copies of a command's angles and speeds into the next slot of a small pool (the
-        hand thread may still hold the previous command's arrays)."""
+    def _next_buffer(self, src: np.ndarray, speeds: np.ndarray | None = None,
+                     forces: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray | None, np.ndarray | None]:
+        """Copies of a command's angles, speeds and force limits into the next slot of a small
+        pool (the hand thread may still hold the previous command's arrays)."""
         i = self._pool_i
         self._pool_i = (i + 1) % len(self._pool)
         buf = self._pool[i]
         buf[:] = src
-        if speeds is None:
-            return buf, None
-        sp = self._speed_pool[i]
-        sp[:] = speeds
-        return buf, sp
+        sp = fl = None
+        if speeds is not None:
+            sp = self._speed_pool[i]
+            sp[:] = speeds
+        if forces is not None:
+            fl = self._force_pool[i]
+            fl[:] = forces
+        return buf, sp, fl
 
     def _st_command(self, ctx: Any) -> None:
         seq = self.seq
@@ -445,7 +452,7 @@ class Pipeline:
                 self.hand_io.feedback(self.fb)
                 hold = self.fb.angles_rad if np.all(np.isfinite(self.fb.angles_rad)) else self.controller.semi_fist
                 self.seq += 1
-                angles, speeds = self._next_buffer(self.controller.limits.clip_into(hold, np.empty(6)), self.full_speed)
+                angles, speeds, _ = self._next_buffer(self.controller.limits.clip_into(hold, np.empty(6)), self.full_speed)
                 self.hand_io.post(HandCommand(angles, now, now, self.seq, kind="safe_stop", frame=ctx.n,
                                               speeds_raw=speeds))
                 tr.outcome = "safe_stop"
@@ -456,8 +463,9 @@ class Pipeline:
         if not self.monitor.command_allowed(self.frame_ns, now, ctx.n):
             return
         self.seq += 1
-        angles, speeds = self._next_buffer(self.cmd_angles, self.cmd_speeds)
-        self.hand_io.post(HandCommand(angles, self.frame_ns, now, self.seq, frame=ctx.n, speeds_raw=speeds))
+        angles, speeds, forces = self._next_buffer(self.cmd_angles, self.cmd_speeds, self.cmd_forces)
+        self.hand_io.post(HandCommand(angles, self.frame_ns, now, self.seq, frame=ctx.n, speeds_raw=speeds,
+                                      force_limits_raw=forces))
 
     def _st_hand(self, ctx: Any) -> None:
         self.hand_io.cycle()

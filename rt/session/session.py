@@ -151,7 +151,9 @@ class Session:
             # FORCE_SET: the grip target through the calibration (control.force_set_from_target),
             # else hand.force_limit
             limits = getattr(pipe.controller, "force_limits_raw", None)
-            hand.set_force_limits_raw(limits if limits is not None else [int(self.cfg.hand.force_limit)] * 6)
+            limits = limits if limits is not None else [int(self.cfg.hand.force_limit)] * 6
+            hand.set_force_limits_raw(limits)
+            pipe.hand_io.written_at_start(limits)
             # --- self-test (models, camera, hand ping): failures go to stderr / the journal
             selftest = run_selftest(rig.selftest_checks())
             if not selftest.ok:

@@ -61,7 +61,8 @@ class TrialRecord:
     locked_dofs: list[int] = field(default_factory=list)
     # grip force read back over the trial, over the DOFs locked on the object (null: none locked)
     peak_force_n: float | None = None
-    force_overshoot_pct: float | None = None  # (peak - control.force_threshold_n) / threshold x 100
+    force_overshoot_pct: float | None = None  # (peak - grip_target_n) / grip_target_n x 100
+    grip_target_n: float | None = None  # the grasp's grip target (control.grip_force_by_class or force_threshold_n)
     t_start_ns: int = 0
     t_end_ns: int = 0
 
@@ -308,6 +309,8 @@ class TrialFlow:
         p = self.p
         self._grasp_pending = False
         tr.locked_dofs = [int(j) for j in np.flatnonzero(p.controller.locked)]
+        target = getattr(p.controller, "grip_target_n", None)
+        tr.grip_target_n = None if target is None else round(float(target), 3)
         verdict = p.rig.judge_grasp(tr, p.fb)
         if verdict is None:  # the rig cannot judge without waiting: next frame
             self._grasp_pending = True
@@ -388,7 +391,8 @@ class TrialFlow:
             ts, _, forces = p.hand_io.readbacks(since_ns=tr.t_start_ns)
             locked = np.zeros(6, dtype=bool)
             locked[tr.locked_dofs] = True
-            g = grip_force_stats(forces[ts <= tr.t_end_ns], locked, float(p.cfg.control.force_threshold_n))
+            target = tr.grip_target_n if tr.grip_target_n is not None else float(p.cfg.control.force_threshold_n)
+            g = grip_force_stats(forces[ts <= tr.t_end_ns], locked, target)
             tr.peak_force_n, tr.force_overshoot_pct = g["peak_force_n"], g["force_overshoot_pct"]
         if self._commit_frame_t is not None and n:
             tr.decision_time_s = round(self._commit_frame_t - t.t_s[0], 4)

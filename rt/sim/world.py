@@ -539,8 +539,9 @@ class SimWorld:
         the current hand placement; once the digit reaches it (the hand's actual angle,
         ``set_hand_angles`` or ``angles_rad``), it is frozen: the object now moves with
         the hand at that digit. A digit that had already closed past the object when the
-        hand got around it is ``pushed``: the object rests against it (its contact is
-        its angle then; it pushes only by the squeeze, see ``apply_contact``)."""
+        hand got around it, or when the object first came into its plane later, is
+        ``pushed``: the object rests against it (its contact is its angle then; see
+        ``apply_contact``)."""
         if angles_rad is not None:
             self.set_hand_angles(angles_rad)
         tr = self._t()
@@ -572,6 +573,15 @@ class SimWorld:
         else:
             prev = self._contact.alpha_rad
             alpha = np.where(self.touched, prev, geo_alpha)
+            # a contact that appears behind a digit already closed past it (the hand moved
+            # so that its plane now cuts the object, e.g. a handle entering a curled finger):
+            # the object cannot pass through the digit, it rests against it: pushed
+            appeared = (~self.touched & np.isnan(prev) & np.isfinite(geo_alpha)
+                        & (self.hand_alpha > geo_alpha + math.radians(0.5)))
+            if np.any(appeared):
+                self.pushed = self.pushed | appeared
+                self.touched = self.touched | appeared
+                alpha = np.where(appeared, self.hand_alpha, alpha)
         reached = np.isfinite(alpha) & (self.hand_alpha >= alpha - math.radians(0.2))
         self.touched = self.touched | reached
         self._contact = contact.make_contact(oid, name, alpha)
@@ -581,12 +591,19 @@ class SimWorld:
         """Compute the contact at t and hand it to the emulator's ``HandModel``
         (``set_contact``) when it changed (object, or > 0.5 register units).
 
-        Squeeze: a DOF that had closed past the object before the hand arrived
-        (``pushed``) rests against it with no force of its own; the object is then held
-        between opposing digits, so it feels the reaction of the other side: a pushed
-        thumb bend the sum of the pushing fingers' forces, a pushed finger the thumb's
-        force shared among the pushed fingers (Newton's third law for the squeezed
-        object). Its contact is set where that reaction is the spring force."""
+        Squeeze: the object is held between the thumb bend and the fingers, and is free to
+        move between them, so it settles where the thumb's push equals the sum of the
+        fingers' (Newton's third law for the squeezed object). With each digit's
+        compression c (register units past where it meets the object; a digit that had
+        closed past the object before the hand arrived, ``pushed``, meets it where it was)
+        and the class's one contact stiffness, the object shifts by
+        s = (c_thumb - sum c_finger) / (n + 1) toward the fingers: the thumb reads
+        k (c_thumb - s), finger i k (c_i + s), over the n fingers still pressed (a digit
+        that the shift frees reads 0). Only while the thumb and at least one finger press;
+        otherwise each digit reads its own compression (the table holds the object). The
+        shift is taken in register units for every digit (their strokes differ by < 2x): an
+        approximation of the geometry that keeps the balance exact in force. Each digit's
+        contact is set where that force is its spring force."""
         prev = self._contact
         with hand_model.lock:
             update = getattr(hand_model, "update", None)
@@ -607,30 +624,14 @@ class SimWorld:
             return None
         self._stale = False
         raw, k = c.to_emulator(angle_map)
-        if np.any(self.pushed):
-            with hand_model.lock:
-                force_raw = np.asarray(hand_model.force, dtype=float).copy()
-                angle_raw = np.asarray(hand_model.angle, dtype=float).copy()
-            touching = np.isfinite(raw) & (k > 0)
-            n_per_unit = np.asarray(angle_map.force_n_per_unit, dtype=float)
-            # each digit's own push on the object: measured force for a free digit, its
-            # spring past the rest position for a pushed one
-            own_raw = np.where(self.pushed, k * np.maximum(np.nan_to_num(raw) - angle_raw, 0.0), np.maximum(force_raw, 0.0))
-            own = np.where(touching, own_raw * n_per_unit, 0.0)
-            fingers = [i for i in contact.FINGERS if touching[i]]
-            thumb = contact.THUMB_BEND
-            react = np.zeros(6)
-            if touching[thumb] and fingers:  # held between the thumb and the fingers
-                react[thumb] = sum(own[i] for i in fingers)
-                pushed_f = [i for i in fingers if self.pushed[i]]
-                for i in pushed_f:
-                    react[i] = own[thumb] / len(pushed_f)
-            # a digit cannot hold more than its actuator's stall force (it would give way)
-            stall_n = float(getattr(getattr(hand_model, "params", None), "stall_force_raw", 1000.0)) * n_per_unit
-            react = np.minimum(react, stall_n)
-            for i in np.flatnonzero(self.pushed & touching):
-                # force = k (contact_raw - angle): the rest position shifted by F / k
-                raw[i] = raw[i] + react[i] / n_per_unit[i] / k[i]
+        if np.all(np.isfinite(angle_raw)):
+            shift = squeeze_shift(raw - angle_raw, np.isfinite(raw) & (k > 0))
+            if shift != 0.0:
+                thumb = contact.THUMB_BEND
+                raw[thumb] -= shift
+                for i in contact.FINGERS:
+                    if np.isfinite(raw[i]):
+                        raw[i] += shift
         # a digit cannot be pressed harder than its actuator's stall force (it would give
         # way): the contact is never set more than stall_force / k past the finger
         stall_raw = float(getattr(getattr(hand_model, "params", None), "stall_force_raw", 1000.0))
@@ -662,3 +663,25 @@ class SimWorld:
         c = self.contact_for_hand(t) if t is not None else self._contact
         f_min = self.min_hold_force_n if min_force_n is None else float(min_force_n)
         return contact.grasp_success(c, self._t().spec.intended_id, forces_n, angles_rad, f_min)
+
+
+def squeeze_shift(compression: np.ndarray, touching: np.ndarray) -> float:
+    """The shift s (register units, toward the fingers) of an object squeezed between the
+    thumb bend and the fingers that balances the thumb's push against the fingers' sum
+    (``SimWorld.apply_contact``); 0 while the thumb or every finger is off the object.
+
+    compression  [6] register units each digit is past its contact (<= 0: not pressing)
+    touching     [6] bool: the digit has a contact with the object at all"""
+    thumb = contact.THUMB_BEND
+    if not touching[thumb]:
+        return 0.0
+    active = [i for i in contact.FINGERS if touching[i]]
+    while active:
+        s = (float(compression[thumb]) - sum(float(compression[i]) for i in active)) / (len(active) + 1)
+        if not compression[thumb] - s > 0.0:
+            return 0.0  # the fingers do not reach the thumb through the object: the table holds it
+        still = [i for i in active if compression[i] + s > 0.0]
+        if len(still) == len(active):
+            return s
+        active = still
+    return 0.0
