@@ -293,7 +293,7 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "detector_miss_p": Key(NUM, 0.03, "SIL detector stage: extra probability of missing an object per call, independent of the calibrated misses", _range(0.0, 1.0)),
         "detector_edge_sigma_px": Key(NUM, 2.0, "SIL detector stage: box edge noise (px, 1 sigma)", _range(0.0, 50.0)),
         "detector_min_visible": Key(NUM, 0.15, "SIL detector stage: an object whose visible fraction (not occluded, inside the image) is below this is not reported", _range(0.0, 1.0)),
-        "reach_model": Key(str, "human", "the simulated user's wrist path: human (statistics of real reaches, rt/sim/reach_stats.py) | minjerk (straight minimum-jerk line with a symmetric bump)", _choice("human", "minjerk")),
+        "reach_model": Key(str, "human", "the simulated user's wrist path: human (statistics of real reaches, rt/sim/reach_stats.py: GRAB's table-top approaches) | human-kinesis (the earlier default: kinesis' bow, 0.18 of the chord) | minjerk (straight minimum-jerk line with a symmetric bump)", _choice("human", "human-kinesis", "minjerk")),
         "reach_slowdown": Key(NUM, 1.5, "human reach model: a prosthesis wearer's reach takes this times a healthy reach's duration (kinesis)", _range(0.5, 5.0)),
         "hold_s": Key(NUM, 1.5, "how long the simulated user holds still at the grasp point (s)", _range(0.0, 30.0)),
         "min_hold_force_n": Key(NUM, 1.0, "grasp success: every required DOF pushes at least this (N)", _range(0.0, 20.0)),

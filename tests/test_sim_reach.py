@@ -137,13 +137,15 @@ def test_human_analytic_derivatives_match_finite_differences() -> None:
         np.testing.assert_allclose(plan.acceleration(t), a_num, atol=1e-4)
 
 
-def test_human_reach_swings_in_from_the_hand_side_and_arcs_above() -> None:
-    """A right hand's path bows to the right of its chord, most in the first half, arrives
-    along the chord, and lies above it (world y is down); the speed peaks early."""
+def test_human_kinesis_reach_swings_in_from_the_hand_side_and_arcs_above() -> None:
+    """"human-kinesis" (the earlier default, ``lateral = "kinesis"``): a right hand's path
+    bows to the right of its chord, most in the first half, arrives along the chord, and
+    lies above it (world y is down); the speed peaks early. (The "human" default's nearly
+    straight paths: tests/test_sim_reach_stats.py.)"""
     right, left = [], []
     for seed in range(30):
         for side, out in (("right", right), ("left", left)):
-            plan = _human(seed, hand_side=side)
+            plan = _human(seed, hand_side=side, lateral="kinesis")
             d = plan.target - plan.start
             a = np.array([d[0], 0.0, d[2]]) / np.hypot(d[0], d[2])
             r = np.array([a[2], 0.0, -a[0]])
@@ -168,7 +170,8 @@ def test_human_same_seed_same_reach_and_model_selection() -> None:
     np.testing.assert_array_equal(a.start, b.start)
     assert a.duration_s == b.duration_s and a.onset_s == b.onset_s and a.duration_s != c.duration_s
     assert isinstance(reach_params("human"), HumanReachParams) and isinstance(reach_params("minjerk"), ReachParams)
-    assert reach_params("human", 2.0).slowdown == 2.0
+    assert reach_params("human", 2.0).slowdown == 2.0 and reach_params("human").lateral == "grab"
+    assert reach_params("human-kinesis", 2.0).slowdown == 2.0 and reach_params("human-kinesis").lateral == "kinesis"
     with pytest.raises(ValueError, match="unknown reach model"):
         reach_params("straight")
     with pytest.raises(ValueError, match="profile_ab"):

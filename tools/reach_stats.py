@@ -35,11 +35,13 @@ import json
 import math
 import sys
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from rt.sim.path_stats import path_stats
 
 DEFAULT_DATA = Path(__file__).resolve().parents[2] / "shared" / "data"
 ONSET_FRAC = 0.05
@@ -77,7 +79,7 @@ def _movement(t: np.ndarray, p: np.ndarray) -> tuple[int, int, int, np.ndarray]:
 
 
 def kinesis_stats(path: Path) -> dict[str, Any]:
-    dur, tpk, profiles, bow, bow_at, starts = [], [], [], [], [], []
+    dur, tpk, profiles, bow, bow_at, starts, bow3, chord_h, rise = [], [], [], [], [], [], [], [], []
     for t, p in _kinesis_trials(path):
         on, ip, off, vs = _movement(t, p)
         tt = t[on:off + 1] - t[on]
@@ -96,6 +98,9 @@ def kinesis_stats(path: Path) -> dict[str, Any]:
         i = int(np.argmax(np.abs(lat)))
         bow.append(float(lat[i] / L))
         bow_at.append(float((q[i] @ a) / L))
+        bow3.append(float(lat[i] / np.linalg.norm(q[-1])))
+        chord_h.append(L)
+        rise.append(float(q[-1, 1]))  # y up
     mean_profile = np.mean(profiles, axis=0)
 
     def sse(a: int, b: int) -> float:
@@ -115,43 +120,55 @@ def kinesis_stats(path: Path) -> dict[str, Any]:
         "mean_profile": [round(float(v), 3) for v in mean_profile[::5]],
         "bow_frac": {"mean": float(np.mean(bow)), "sd": float(np.std(bow))},
         "bow_peak_progress": float(np.mean(bow_at)),
+        "bow_frac_of_3d_chord": {"mean": float(np.mean(bow3)), "sd": float(np.std(bow3))},
+        "chord_m": {"horizontal": float(np.mean(chord_h)), "rise": float(np.mean(rise))},
         "start_sd_m": {"lateral": float(st[:, 0].std()), "depth": float(st[:, 2].std())},
     }
 
 
-def grab_stats(path: Path) -> dict[str, Any]:
+def grab_sequences(path: Path) -> Iterator[tuple[str, np.ndarray, np.ndarray]]:
+    """(source, wrist (n, 4): t x y z, intended object's centre) of every grab_dev sequence once
+    (the file repeats each path at every spacing)."""
     seen: set[str] = set()
-    lift, bow, heading, end, names = [], [], [], [], []
     with open(path, encoding="utf-8") as fh:
         for line in fh:
             if not line.strip():
                 continue
             r = json.loads(line)
             src = r.get("source") or json.dumps(r["wrist"][:2])
-            if src in seen:  # the same path is repeated at every spacing
+            if src in seen:
                 continue
             seen.add(src)
-            P = np.array(r["wrist"], dtype=float)[:, 1:4]
-            o = np.array(next(x["xyz"] for x in r["objects"] if x["id"] == r["intended"]), dtype=float)
-            q = P - P[0]
-            ch = q[-1]
-            chh = np.array([ch[0], 0.0, ch[2]])
-            L = float(np.linalg.norm(chh))
-            a = chh / L
-            right = np.array([a[2], 0.0, -a[0]])  # y down: right of a seen from above
-            lat = q @ right
-            bow.append(float(lat[int(np.argmax(np.abs(lat)))] / L))
-            c3 = ch / np.linalg.norm(ch)
-            dev = q - np.outer(q @ c3, c3)
-            lift.append(float(np.max(-dev[:, 1]) / np.linalg.norm(ch)))  # above the chord (y down)
-            i = int(np.flatnonzero(np.linalg.norm(q[:, [0, 2]], axis=1) >= 0.05)[0])
-            heading.append(math.degrees(math.atan2(q[i] @ right, q[i] @ a)))
-            ao = o - P[0]
-            ao = np.array([ao[0], 0.0, ao[2]]) / math.hypot(ao[0], ao[2])
-            ro = np.array([ao[2], 0.0, -ao[0]])
-            off = P[-1] - o
-            end.append([off @ ro, off @ ao, -off[1]])
-            names.append(src.split("_")[0])
+            yield (src, np.array(r["wrist"], dtype=float),
+                   np.array(next(x["xyz"] for x in r["objects"] if x["id"] == r["intended"]), dtype=float))
+
+
+def grab_stats(path: Path) -> dict[str, Any]:
+    lift, bow, heading, end, names, lat_w, lat_r2 = [], [], [], [], [], [], []
+    for src, wrist, o in grab_sequences(path):
+        P = wrist[:, 1:4]
+        q = P - P[0]
+        ch = q[-1]
+        chh = np.array([ch[0], 0.0, ch[2]])
+        L = float(np.linalg.norm(chh))
+        a = chh / L
+        right = np.array([a[2], 0.0, -a[0]])  # y down: right of a seen from above
+        lat = q @ right
+        bow.append(float(lat[int(np.argmax(np.abs(lat)))] / L))
+        c3 = ch / np.linalg.norm(ch)
+        dev = q - np.outer(q @ c3, c3)
+        lift.append(float(np.max(-dev[:, 1]) / np.linalg.norm(ch)))  # above the chord (y down)
+        i = int(np.flatnonzero(np.linalg.norm(q[:, [0, 2]], axis=1) >= 0.05)[0])
+        heading.append(math.degrees(math.atan2(q[i] @ right, q[i] @ a)))
+        ao = o - P[0]
+        ao = np.array([ao[0], 0.0, ao[2]]) / math.hypot(ao[0], ao[2])
+        ro = np.array([ao[2], 0.0, -ao[0]])
+        off = P[-1] - o
+        end.append([off @ ro, off @ ao, -off[1]])
+        names.append(src.split("_")[0])
+        ps = path_stats(wrist[:, 0], P, o)
+        lat_w.append(ps["lateral_w"])
+        lat_r2.append(ps["lateral_r2"])
     E = np.array(end)
     cls = np.array(names)
     res = np.concatenate([E[cls == c] - E[cls == c].mean(axis=0) for c in sorted(set(names))])
@@ -161,6 +178,9 @@ def grab_stats(path: Path) -> dict[str, Any]:
         "lift_frac": {"mean": float(np.mean(lift)), "sd": float(np.std(lift))},
         "bow_frac": {"mean": float(np.mean(bow)), "sd": float(np.std(bow))},
         "initial_heading_deg": {"mean": float(np.mean(heading)), "sd": float(np.std(heading))},
+        "lateral_w": {"mean": [float(x) for x in np.mean(lat_w, axis=0)],
+                      "cov": [[float(x) for x in row] for row in np.cov(np.array(lat_w).T)],
+                      "r2_median": float(np.median(lat_r2))},
         "stop_offset_m": {k: {"mean": float(E[:, i].mean()), "sd": float(E[:, i].std()), "within_object_sd": float(within[i])}
                           for i, k in enumerate(("right", "along", "up"))},
     }
@@ -178,12 +198,17 @@ kinesis/rtgData.txt ({k_trials} trials, one subject, full reaches from rest):
   best {af}, {bf} with SSE {sse_free:.2f}; minimum jerk 2, 2: SSE {sse_mj:.2f}); peak speed at
   {tpk:.2f} +- {tpk_sd:.2f} of the movement time
   horizontal bow toward the hand's side: {kbow:.3f} +- {kbow_sd:.3f} of the horizontal chord,
-  largest at {kbow_at:.2f} of the way (a reach swings in from the side)
+  largest at {kbow_at:.2f} of the way (the "human-kinesis" SIL model's bow); the same deviation is
+  {kbow3:.3f} +- {kbow3_sd:.3f} of the 3-D chord: the hand rises {k_rise:.2f} m to eye height over a
+  {k_chh:.2f} m horizontal chord, which inflates a bow over the horizontal chord (not a table-top reach)
   start scatter: {st_lat:.3f} m lateral, {st_dep:.3f} m in depth (1 sd)
 grab_dev/reach_trials.jsonl ({g_seq} sequences of {g_obj} objects, the last 0.40 m of the approach):
   arc above the chord: {lift:.3f} +- {lift_sd:.3f} of the chord
   horizontal bow of the approach: {gbow:.3f} +- {gbow_sd:.3f} of the chord; initial heading
   against the chord {hd:.1f} +- {hd_sd:.1f} deg (the approach arrives along its chord)
+  lateral profile lat(s) / chord = w1 (27/4) s (1 - s)^2 + w2 (27/4) s^2 (1 - s) (s = progress
+  along the chord; least squares per sequence, median R^2 {lw_r2:.2f}): w1 {lw1:.4f} +- {lw1_sd:.4f},
+  w2 {lw2:.4f} +- {lw2_sd:.4f}, correlation {lw_corr:.2f} (the "human" SIL model draws (w1, w2) from these)
   wrist stop point from the object (start-to-object frame): right {er:.3f} +- {er_sd:.3f} m,
   along {ea:.3f} +- {ea_sd:.3f} m (negative = short of it), above {eu:.3f} +- {eu_sd:.3f} m; within one
   object's takes {er_w:.3f} / {ea_w:.3f} / {eu_w:.3f} m
@@ -194,6 +219,8 @@ KINESIS_DURATION_RANGE_S = ({dur_min:.3f}, {dur_max:.3f})
 SPEED_PROFILE_AB = ({a}, {b})
 KINESIS_BOW_FRAC = ({kbow:.3f}, {kbow_sd:.3f})  # mean, sd; positive = toward the hand's side
 KINESIS_START_SD_M = ({st_lat:.3f}, {st_dep:.3f})  # lateral, depth
+GRAB_LATERAL_W = ({lw1:.4f}, {lw2:.4f})  # mean (w1 early, w2 late), + = toward the hand's side
+GRAB_LATERAL_COV = (({c11:.6f}, {c12:.6f}), ({c12:.6f}, {c22:.6f}))
 GRAB_LIFT_FRAC = ({lift:.3f}, {lift_sd:.3f})  # mean, sd
 GRAB_STOP_OFFSET_M = ({er:.3f}, {ea:.3f}, {eu:.3f})  # right, along, up (mean)
 GRAB_STOP_WITHIN_OBJECT_SD_M = ({er_w:.3f}, {ea_w:.3f}, {eu_w:.3f})
@@ -202,12 +229,18 @@ GRAB_STOP_WITHIN_OBJECT_SD_M = ({er_w:.3f}, {ea_w:.3f}, {eu_w:.3f})
 
 def render_module(k: dict[str, Any], g: dict[str, Any]) -> str:
     so = g["stop_offset_m"]
+    lw = g["lateral_w"]
     return MODULE.format(
         k_trials=k["trials"], dur_mean=k["duration_s"]["mean"], dur_sd=k["duration_s"]["sd"],
         dur_min=k["duration_s"]["min"], dur_max=k["duration_s"]["max"], a=k["profile_ab"][0], b=k["profile_ab"][1],
         sse=k["profile_sse"], af=k["profile_ab_free"][0], bf=k["profile_ab_free"][1], sse_free=k["profile_sse_free"],
         sse_mj=k["minimum_jerk_sse"], tpk=k["peak_time_frac"]["mean"], tpk_sd=k["peak_time_frac"]["sd"],
         kbow=k["bow_frac"]["mean"], kbow_sd=k["bow_frac"]["sd"], kbow_at=k["bow_peak_progress"],
+        kbow3=k["bow_frac_of_3d_chord"]["mean"], kbow3_sd=k["bow_frac_of_3d_chord"]["sd"],
+        k_rise=k["chord_m"]["rise"], k_chh=k["chord_m"]["horizontal"],
+        lw1=lw["mean"][0], lw2=lw["mean"][1], lw1_sd=math.sqrt(lw["cov"][0][0]), lw2_sd=math.sqrt(lw["cov"][1][1]),
+        lw_corr=lw["cov"][0][1] / math.sqrt(lw["cov"][0][0] * lw["cov"][1][1]), lw_r2=lw["r2_median"],
+        c11=lw["cov"][0][0], c12=lw["cov"][0][1], c22=lw["cov"][1][1],
         st_lat=k["start_sd_m"]["lateral"], st_dep=k["start_sd_m"]["depth"],
         g_seq=g["sequences"], g_obj=g["objects"], lift=g["lift_frac"]["mean"], lift_sd=g["lift_frac"]["sd"],
         gbow=g["bow_frac"]["mean"], gbow_sd=g["bow_frac"]["sd"], hd=g["initial_heading_deg"]["mean"],
@@ -218,17 +251,26 @@ def render_module(k: dict[str, Any], g: dict[str, Any]) -> str:
     )
 
 
+def real_data_files(data: Path, tool: str) -> tuple[Path, Path] | None:
+    """(kinesis, grab_dev) files under ``data``; None after a one-line error naming the missing one."""
+    kin, grab = data / "kinesis" / "rtgData.txt", data / "grab_dev" / "reach_trials.jsonl"
+    for f in (kin, grab):
+        if not f.is_file():
+            print(f"{tool}: real data not found: {f}", file=sys.stderr)
+            return None
+    return kin, grab
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--data", type=Path, default=DEFAULT_DATA, help="the shared data folder")
     p.add_argument("--write", type=Path, default=None, help="write the constants module here")
     p.add_argument("--json", action="store_true")
     a = p.parse_args(argv)
-    kin, grab = a.data / "kinesis" / "rtgData.txt", a.data / "grab_dev" / "reach_trials.jsonl"
-    for f in (kin, grab):
-        if not f.is_file():
-            print(f"reach_stats: real data not found: {f}", file=sys.stderr)
-            return 1
+    files = real_data_files(a.data, "reach_stats")
+    if files is None:
+        return 1
+    kin, grab = files
     k, g = kinesis_stats(kin), grab_stats(grab)
     text = render_module(k, g)
     if a.write:

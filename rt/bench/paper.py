@@ -264,6 +264,10 @@ def run_bench(out: Path, trials: int = 10, jobs: int = 2, seed: int = 0, config:
             "circular calibrations: the SIL reach timing and the library's d_end come from this project's own "
             "choices, partly from the paper's figures; durations compared with the paper's are not independent "
             "evidence (docs/bench.md)",
+            "the SIL user's path shape (sim.reach_model = human, the default) is drawn from grab_dev's real "
+            "approaches, the reaches the default estimator was tuned on: its intent figures here are not independent "
+            "of that tuning; sim.reach_model = human-kinesis (kinesis' bow, 0.18 of the chord) is the harder case "
+            "(docs/sim.md)",
         ],
     }
     if faults is not None:

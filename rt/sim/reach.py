@@ -1,5 +1,6 @@
 """Human reach models of the user's (prosthetic) arm: "human" (from real reaches, the
-default) and "minjerk" (the straight minimum-jerk line with a symmetric bump).
+default), "human-kinesis" (the earlier default: the same with kinesis' bow) and "minjerk"
+(the straight minimum-jerk line with a symmetric bump).
 
 "minjerk" (``ReachParams``): the wrist moves on a minimum-jerk path (Flash & Hogan
 1985) from its rest pose on the table to a pre-grasp point on the right of the
@@ -20,32 +21,36 @@ human hand and 2.52-3.68 s for the whole prosthetic grasp (reach plus closing).
 derived by ``tools/reach_stats.py`` from kinesis and GRAB; docs/sim.md lists them):
 
     v(tau) ~ tau^a (1 - tau)^b            (kinesis: a = 2, b = 7, peak speed early, long deceleration)
-    x(t)   = S + (P - S) s + L_h w (27/4) s (1 - s)^2 r + L h 4 s (1 - s) u
+    x(t)   = S + (P - S) s + L_h (w1 (27/4) s (1 - s)^2 + w2 (27/4) s^2 (1 - s)) r + L h 4 s (1 - s) u
 
 ``s(tau)`` the normalised integral of the profile (a polynomial for integer a, b); ``r``
 the horizontal unit vector to the hand's side (right of the start-to-stop chord for a
-right hand), ``L_h`` the chord's horizontal length, ``w`` the bow fraction drawn from
-kinesis (the reach swings in from the side: the bow is largest a third of the way and
-the path arrives along its chord, as GRAB's approaches do), ``u`` up, ``L`` the chord
-length and ``h`` the arc above the chord drawn from GRAB (the hand comes down onto the
-object). Duration: kinesis' healthy reach duration (normal, clipped to the observed
+right hand), ``L_h`` the chord's horizontal length; ``(w1, w2)`` the lateral profile's
+weights on an early shape (largest a third of the way) and a late one (two thirds), drawn
+from their mean and covariance over GRAB's table-top approaches (``lateral = "grab"``, the
+default: nearly straight, bow 0.01 +- 0.05 of the chord) or, for "human-kinesis"
+(``lateral = "kinesis"``), ``w1`` from kinesis' bow over the horizontal chord and ``w2 = 0``
+(0.18 +- 0.09: a reach that rises to eye height, whose horizontal chord is short; the
+earlier default); ``u`` up, ``L`` the chord length and ``h`` the arc above the chord drawn
+from GRAB (the hand comes down onto the object). Duration: kinesis' healthy reach duration (normal, clipped to the observed
 range) times ``slowdown`` (a prosthesis wearer is slower; default 1.5, so the mean is
 2.6 s, the middle of the "minjerk" range). Start: the rest point with kinesis' start
 scatter. Stop: the pre-grasp point the caller gives (beside the object) with
-``end_sigma_m`` scatter. Both shape terms vanish with zero slope where needed, so
-velocity and acceleration are zero at both ends.
+``end_sigma_m`` scatter. The shape terms vanish at both ends and ds/dtau, d2s/dtau2 vanish
+there (a, b >= 2), so velocity and acceleration are zero at both ends.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from rt.sim import reach_stats
 
-REACH_MODELS = ("human", "minjerk")
+REACH_MODELS = ("human", "human-kinesis", "minjerk")
+LATERAL_MODELS = ("grab", "kinesis")
 
 
 def min_jerk(tau: float) -> tuple[float, float, float]:
@@ -154,7 +159,10 @@ class HumanReachParams:
     onset_range_s: tuple[float, float] = (0.4, 0.8)
     profile_ab: tuple[int, int] = reach_stats.SPEED_PROFILE_AB
     start_sd_m: tuple[float, float] = reach_stats.KINESIS_START_SD_M  # lateral (x), depth (z)
-    bow_frac: tuple[float, float] = reach_stats.KINESIS_BOW_FRAC  # mean, sd, toward the hand's side
+    bow_frac: tuple[float, float] = reach_stats.KINESIS_BOW_FRAC  # mean, sd, toward the hand's side ("kinesis")
+    lateral: str = "grab"  # lateral profile: "grab" (w1, w2) ~ N(lateral_w, lateral_cov); "kinesis" w1 ~ N(bow_frac), w2 = 0
+    lateral_w: tuple[float, float] = reach_stats.GRAB_LATERAL_W  # mean (early, late), toward the hand's side
+    lateral_cov: tuple[tuple[float, float], tuple[float, float]] = reach_stats.GRAB_LATERAL_COV
     lift_frac: tuple[float, float] = reach_stats.GRAB_LIFT_FRAC  # mean, sd, above the chord
     end_sigma_m: float = 0.003  # where the user stops around the pre-grasp point
     hand_side: str = "right"
@@ -167,6 +175,11 @@ class HumanReachParams:
             raise ValueError(f"slowdown must be > 0, got {self.slowdown}")
         if self.hand_side not in ("right", "left"):
             raise ValueError(f"hand_side must be 'right' or 'left', got {self.hand_side!r}")
+        if self.lateral not in LATERAL_MODELS:
+            raise ValueError(f"lateral must be one of {', '.join(LATERAL_MODELS)}, got {self.lateral!r}")
+        cov = np.asarray(self.lateral_cov, dtype=float)
+        if cov.shape != (2, 2) or not np.allclose(cov, cov.T) or np.linalg.eigvalsh(cov).min() < 0:
+            raise ValueError(f"lateral_cov must be a symmetric positive semi-definite 2x2, got {self.lateral_cov}")
 
 
 @dataclass(frozen=True)
@@ -177,9 +190,10 @@ class HumanReachPlan:
     target: np.ndarray  # pre-grasp wrist point, world (m)
     onset_s: float
     duration_s: float
-    bow: np.ndarray  # (27/4) s (1 - s)^2 term (m): the swing in from the side
+    bow: np.ndarray  # (27/4) s (1 - s)^2 term (m): the early lateral deviation
     lift: np.ndarray  # 4 s (1 - s) term (m): the arc above the chord
     profile_ab: tuple[int, int] = (2, 7)
+    bow_late: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (27/4) s^2 (1 - s) term (m)
 
     @property
     def end_s(self) -> float:
@@ -193,8 +207,13 @@ class HumanReachPlan:
         d = self.target - self.start
         bw, bw1, bw2 = 6.75 * s * (1.0 - s) ** 2, 6.75 * (1.0 - s) * (1.0 - 3.0 * s), 6.75 * (6.0 * s - 4.0)
         lf, lf1, lf2 = 4.0 * s * (1.0 - s), 4.0 * (1.0 - 2.0 * s), -8.0
-        return (self.start + d * s + self.bow * bw + self.lift * lf, d + self.bow * bw1 + self.lift * lf1,
-                self.bow * bw2 + self.lift * lf2)
+        x, x1, x2 = (self.start + d * s + self.bow * bw + self.lift * lf, d + self.bow * bw1 + self.lift * lf1,
+                     self.bow * bw2 + self.lift * lf2)
+        if self.bow_late.any():
+            x = x + self.bow_late * (6.75 * s * s * (1.0 - s))
+            x1 = x1 + self.bow_late * (6.75 * s * (2.0 - 3.0 * s))
+            x2 = x2 + self.bow_late * (6.75 * (2.0 - 6.0 * s))
+        return x, x1, x2
 
     def position(self, t: float) -> np.ndarray:
         s, _, _ = beta_profile(self.tau(t), *self.profile_ab)
@@ -237,16 +256,23 @@ def plan_human_reach(start_nominal: np.ndarray, target_nominal: np.ndarray, rng:
     a = horiz / l_h
     side = 1.0 if p.hand_side == "right" else -1.0
     right = side * np.array([a[2], 0.0, -a[0]])  # world y is down: right of the travel direction seen from above
-    bow = right * (l_h * float(rng.normal(*p.bow_frac)))
+    if p.lateral == "kinesis":
+        w = np.array([float(rng.normal(*p.bow_frac)), 0.0])
+    else:  # (w1, w2) ~ N(lateral_w, lateral_cov), from two standard normals
+        u_, sv, _ = np.linalg.svd(np.asarray(p.lateral_cov, dtype=float))
+        w = np.asarray(p.lateral_w, dtype=float) + (u_ * np.sqrt(sv)) @ rng.normal(0.0, 1.0, 2)
     lift = np.array([0.0, -1.0, 0.0]) * (float(np.linalg.norm(d)) * max(0.0, float(rng.normal(*p.lift_frac))))
     return HumanReachPlan(start=start, target=target, onset_s=onset, duration_s=healthy * p.slowdown,
-                          bow=bow, lift=lift, profile_ab=(int(p.profile_ab[0]), int(p.profile_ab[1])))
+                          bow=right * (l_h * float(w[0])), lift=lift, profile_ab=(int(p.profile_ab[0]), int(p.profile_ab[1])),
+                          bow_late=right * (l_h * float(w[1])))
 
 
 def reach_params(model: str, slowdown: float | None = None) -> ReachParams | HumanReachParams:
-    """The parameters of reach model ``model`` ("human" | "minjerk"); ``slowdown`` for "human"."""
-    if model == "human":
-        return HumanReachParams() if slowdown is None else HumanReachParams(slowdown=float(slowdown))
+    """The parameters of reach model ``model`` ("human" | "human-kinesis" | "minjerk");
+    ``slowdown`` for the two "human" ones."""
+    if model in ("human", "human-kinesis"):
+        kw = {} if slowdown is None else {"slowdown": float(slowdown)}
+        return HumanReachParams(lateral="grab" if model == "human" else "kinesis", **kw)
     if model == "minjerk":
         return ReachParams()
     raise ValueError(f"unknown reach model {model!r} (known: {', '.join(REACH_MODELS)})")

@@ -10,12 +10,17 @@ kinesis/rtgData.txt (45 trials, one subject, full reaches from rest):
   best 1, 4 with SSE 0.57; minimum jerk 2, 2: SSE 9.51); peak speed at
   0.18 +- 0.05 of the movement time
   horizontal bow toward the hand's side: 0.179 +- 0.085 of the horizontal chord,
-  largest at 0.36 of the way (a reach swings in from the side)
+  largest at 0.36 of the way (the "human-kinesis" SIL model's bow); the same deviation is
+  0.109 +- 0.052 of the 3-D chord: the hand rises 0.34 m to eye height over a
+  0.28 m horizontal chord, which inflates a bow over the horizontal chord (not a table-top reach)
   start scatter: 0.032 m lateral, 0.041 m in depth (1 sd)
 grab_dev/reach_trials.jsonl (83 sequences of 26 objects, the last 0.40 m of the approach):
   arc above the chord: 0.100 +- 0.029 of the chord
   horizontal bow of the approach: 0.012 +- 0.046 of the chord; initial heading
   against the chord 0.5 +- 6.2 deg (the approach arrives along its chord)
+  lateral profile lat(s) / chord = w1 (27/4) s (1 - s)^2 + w2 (27/4) s^2 (1 - s) (s = progress
+  along the chord; least squares per sequence, median R^2 0.92): w1 -0.0006 +- 0.0228,
+  w2 0.0154 +- 0.0411, correlation 0.01 (the "human" SIL model draws (w1, w2) from these)
   wrist stop point from the object (start-to-object frame): right 0.044 +- 0.031 m,
   along -0.102 +- 0.027 m (negative = short of it), above 0.070 +- 0.028 m; within one
   object's takes 0.031 / 0.023 / 0.019 m
@@ -26,6 +31,8 @@ KINESIS_DURATION_RANGE_S = (1.224, 2.518)
 SPEED_PROFILE_AB = (2, 7)
 KINESIS_BOW_FRAC = (0.179, 0.085)  # mean, sd; positive = toward the hand's side
 KINESIS_START_SD_M = (0.032, 0.041)  # lateral, depth
+GRAB_LATERAL_W = (-0.0006, 0.0154)  # mean (w1 early, w2 late), + = toward the hand's side
+GRAB_LATERAL_COV = ((0.000518, 0.000013), (0.000013, 0.001693))
 GRAB_LIFT_FRAC = (0.100, 0.029)  # mean, sd
 GRAB_STOP_OFFSET_M = (0.044, -0.102, 0.070)  # right, along, up (mean)
 GRAB_STOP_WITHIN_OBJECT_SD_M = (0.031, 0.023, 0.019)
