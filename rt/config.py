@@ -184,6 +184,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "preshape": Key(bool, True, "before the commit, pre-shape toward the leading object's F(D) as the estimator's "
                         "confidence grows (rt.control.anticipation; off = the paper's semi-fist until the commit; "
                         "MTR-GIE gives no confidence, so it is never pre-shaped)"),
+        "preshape_prior": Key(NUM, 1.0, "with control.preshape: before the estimator names a leader (and as the least "
+                              "pre-shape weight after), the semi-fist is blended this far (0..1) toward the mean F(D) "
+                              "of every object on the table, each at its own distance; 0 = the semi-fist until the "
+                              "estimator leads", _range(0.0, 1.0)),
         "preshape_from": Key(NUM, 0.5, "pre-shaping starts at this estimator confidence (0..1)", _range(0.0, 1.0)),
         "preshape_full": Key(NUM, 0.9, "the pre-shape is the leading object's F(D) from this confidence on (0..1)",
                              _range(0.0, 1.0)),

@@ -96,3 +96,32 @@ def test_with_scores_the_preshape_is_the_posterior_weighted_mean_of_the_candidat
     assert pre.into(0.0, ScoredEst("cup", 0.9, np.array([0.9, 0.1]), ["cup", "fork"]), objects, wrist, semi, out)
     assert pre.weight == 1.0 and np.allclose(out, mix)
     assert not np.allclose(out, f_of(cup))  # the runner-up weighs in
+
+
+def test_prior_preshape_takes_the_mean_gesture_of_the_table_before_a_leader():
+    lib = GestureLibrary.load(None)
+    limits = HandLimits.from_angle_map(AngleMap.load(None))
+    cup = SceneObject("cup", "cup", (0.0, 0.1, 0.7), (0.08, 0.1, 0.08))
+    fork = SceneObject("fork", "fork", (0.2, 0.1, 0.7), (0.19, 0.012, 0.025))
+    objects = {"cup": cup, "fork": fork}
+    wrist = np.array([0.1, 0.1, 0.4])
+    semi = np.radians([30.0, 30.0, 30.0, 30.0, 10.0, 30.0])
+
+    def f_of(o):
+        f = lib.lookup(o.class_name, size_m=np.asarray(o.size), hand="right").entry.function
+        return limits.clip_into(np.asarray(f.evaluate(math.dist(wrist, o.xyz))), np.empty(6))
+
+    mean = (f_of(cup) + f_of(fork)) / 2
+    out = np.zeros(6)
+    full = Preshape(lib, limits, "right", True, 0.5, 0.9, 0.0, prior=1.0)
+    assert full.into(0.0, None, objects, wrist, semi, out) and np.allclose(out, mean)
+    assert full.into(0.0, Est(None, None), objects, wrist, semi, out) and np.allclose(out, mean)
+    half = Preshape(lib, limits, "right", True, 0.5, 0.9, 0.0, prior=0.5)
+    assert half.into(0.0, None, objects, wrist, semi, out) and np.allclose(out, semi + 0.5 * (mean - semi))
+    # with a leader below preshape_from the prior is the least weight
+    assert half.into(0.0, Est("cup", 0.3), objects, wrist, semi, out) and half.weight == 0.5
+    assert np.allclose(out, semi + 0.5 * (f_of(cup) - semi))
+    # prior 0 (and preshape off, or no objects): the semi-fist, as the paper
+    assert not Preshape(lib, limits, "right", True, 0.5, 0.9, 0.0, prior=0.0).into(0.0, None, objects, wrist, semi, out)
+    assert not Preshape(lib, limits, "right", False, 0.5, 0.9, 0.0, prior=1.0).into(0.0, None, objects, wrist, semi, out)
+    assert not full.into(0.0, None, {}, wrist, semi, out)

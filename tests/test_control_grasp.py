@@ -97,7 +97,7 @@ def run_reach(ctrl, hand, n_steps=150, speed_m_s=0.3, commit_at=5, t0=0.0):
 
 
 def test_intent_stage_holds_semi_fist_then_grasping_follows_f_of_d():
-    c = cfg(lead_s=0.0)  # the paper's F(D) of the current D
+    c = cfg(lead_s=0.0, preshape_prior=0.0)  # the paper's: semi-fist until the commit, F(D) of the current D
     amap = AngleMap.load()
     ctrl = GraspController(c, library(), amap)
     ctrl.reset([OBJ])
@@ -413,3 +413,17 @@ def test_a_locked_dof_pushed_past_max_force_yields_and_keeps_its_grip():
     assert np.all(f <= c.max_force_n * 1.25) and np.all(f >= c.force_threshold_n), f
     assert np.all(cmd.angles_rad[:4] < before - math.radians(5.0))  # opened with the object
     assert kinds.count("dof_yield") == 4
+
+
+def test_with_the_prior_preshape_the_intent_stage_already_follows_the_tables_gesture():
+    """control.preshape_prior = 1 (default): before the estimator leads, the INTENT target is
+    the mean F(D) of the objects on the table (here one), so the commit finds the hand on F."""
+    c = cfg(lead_s=0.0)
+    amap = AngleMap.load()
+    ctrl = GraspController(c, library(), amap)
+    ctrl.reset([OBJ])
+    rec = run_reach(ctrl, SpringHand(speed_deg_s=2000.0), n_steps=40, commit_at=20)
+    assert all(r[1] == "INTENT" for r in rec[:20])
+    f = linear_function()
+    want = np.clip(f.evaluate(rec[19][4]), amap.alpha_min_rad, amap.alpha_max_rad)
+    np.testing.assert_allclose(rec[19][2], want, atol=1e-9)

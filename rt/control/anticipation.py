@@ -15,6 +15,11 @@ paper:
   While the estimator hesitates the fingers take what the candidates' gestures share; as
   the posterior settles, the leader's. The controller's rate limit smooths every change;
   at the commit the target is F(D) of the committed object, where a correct pre-shape is.
+  Before the estimator names a leader at all (``control.preshape_prior`` > 0), and as the
+  least weight afterwards, the target is blended by ``prior`` toward the mean F(D) of every
+  object on the table, each at its own distance (a uniform posterior): with one object
+  that is its own F(D) from the first frame, so the commit finds the hand on F instead of
+  at the semi-fist, 20-25 deg past where the shipped gestures start.
 - **lead** (``control.lead_s``): F is evaluated at the distance the wrist will have
   ``lead_s`` from now (D + dD/dt * lead_s, dD/dt from a least-squares line through the last
   ``LEAD_WINDOW_S`` of D), never below d_min: the fingers get there when the wrist does.
@@ -78,7 +83,8 @@ class Preshape:
     """The pre-commit target: the semi-fist blended toward the leading object's F(D)."""
 
     def __init__(self, library: Any, limits: Any, hand_side: str, enabled: bool, c_from: float, c_full: float,
-                 lead_s: float) -> None:
+                 lead_s: float, prior: float = 0.0) -> None:
+        self.prior = float(prior)
         self.library = library
         self.limits = limits
         self.hand_side = hand_side
@@ -91,6 +97,21 @@ class Preshape:
         self._g = np.zeros(6)
         self.weight = 0.0
         self.leading: str | None = None
+
+    def _prior(self, now: float, objects: dict[str, Any], wrist: np.ndarray, semi_fist: np.ndarray,
+               out: np.ndarray) -> bool:
+        """No leader yet: the semi-fist blended by ``prior`` toward the mean F(D) of every
+        object on the table (each at its own distance)."""
+        if self.prior <= 0.0 or not objects:
+            return False
+        self._f[:] = 0.0
+        for cand in objects.values():
+            self._f_at(now, cand, wrist, None, self._g)
+            self._f += self._g
+        self._f /= len(objects)
+        out[:] = semi_fist + self.prior * (self._f - semi_fist)
+        self.weight = self.prior
+        return True
 
     def reset(self) -> None:
         self.lead.reset()
@@ -127,14 +148,15 @@ class Preshape:
         posterior-weighted mean of every candidate's F(D): while the estimator hesitates the
         fingers take the gesture the candidates share, and the leader's own once it leads."""
         self.weight = 0.0
-        if not self.enabled or estimate is None:
+        if not self.enabled:
             return False
-        conf = getattr(estimate, "confidence", None)
-        lead_id = getattr(estimate, "running", None)
+        conf = None if estimate is None else getattr(estimate, "confidence", None)
+        lead_id = None if estimate is None else getattr(estimate, "running", None)
         obj = objects.get(lead_id) if lead_id is not None else None
         if obj is None or conf is None or not math.isfinite(conf):
-            return False
+            return self._prior(now, objects, wrist, semi_fist, out)
         w = min(max((conf - self.c_from) / (self.c_full - self.c_from), 0.0), 1.0)
+        w = max(w, self.prior)
         if w <= 0.0:
             return False
         if lead_id != self.leading:

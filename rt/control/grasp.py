@@ -148,7 +148,7 @@ class GraspController:
         self.force_limits_raw = self.grip.force_set_raw.copy() if self._force_set_dynamic else None
         # anticipation (rt.control.anticipation): pre-shaping before the commit, F(D) ahead by lead_s
         self.preshape = Preshape(library, self.limits, hand_side, bool(c.preshape), float(c.preshape_from),
-                                 float(c.preshape_full), float(c.lead_s))
+                                 float(c.preshape_full), float(c.lead_s), float(c.preshape_prior))
         self.lead = Lead(float(c.lead_s))
         # preallocated buffers
         self._cmd = np.zeros(6)
