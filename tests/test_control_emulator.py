@@ -49,7 +49,7 @@ def read_feedback(hand) -> Feedback:
 def test_controller_tightens_on_emulated_hand_forces(rig, tmp_path):
     """The paper's tightening rules (one closing speed) on the idealised hand."""
     hand, server, model, clock = rig
-    (tmp_path / "c.toml").write_text('[control]\ntwo_stage_closing = false\ngrip_mode = "per_dof"\n')
+    (tmp_path / "c.toml").write_text('[control]\ntwo_stage_closing = false\ngrip_mode = "per_dof"\npreshape_prior = 0.0\n')
     cfg = load_config(tmp_path / "c.toml")
     c = cfg.control
     amap = hand.calibration
