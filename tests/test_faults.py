@@ -324,6 +324,34 @@ def test_the_watchdog_declares_a_lost_hand_and_holds_motion_until_it_answers():
     assert len(hand.writes) == 1 and hand.writes[0][0] == pytest.approx(0.3)
 
 
+def test_bus_losses_past_the_held_episodes_are_still_counted_and_timed():
+    """``HandIO.loss_episodes`` holds the first and the latest 50; report.json's
+    ``bus_losses_recovered`` and ``bus_loss_recovered_max_ms`` count every episode (they were
+    read from the held ones: 100 of a soak's 267 recoveries)."""
+    clock = SimClock()
+    hand = SilentHand(clock)
+    io = HandIO(hand, clock, max_age_ns=31_000_000, lockstep=True, bus_lost_ms=80, fault_after=10_000)
+    io.cycle()
+    n = 130
+    for i in range(n):
+        hand.mute = True
+        t_mute = clock.now_ns()
+        io.cycle()
+        clock.advance_ns(100_000_000 if i != 60 else 400_000_000)  # episode 60 (not held) is the longest
+        io.cycle()
+        assert io.lost
+        hand.mute = False
+        clock.advance_ns(33_000_000)
+        io.cycle()
+        assert not io.lost
+        if i == 60:
+            longest = clock.now_ns() - t_mute
+        clock.advance_ns(33_000_000)
+    assert io.bus_losses == n and io.losses_recovered == n
+    assert len(io.loss_episodes) == 100
+    assert io.loss_recovered_max_ns == longest == 433_000_000
+
+
 def test_a_transient_timeout_is_not_a_loss():
     clock = SimClock()
     hand = SilentHand(clock)

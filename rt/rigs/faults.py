@@ -38,6 +38,7 @@ from there and start-up is never faulted.
 from __future__ import annotations
 
 import time
+from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -45,6 +46,8 @@ import numpy as np
 
 from rt.camera.base import CameraSource, Frame
 from rt.errors import CameraError, ProsthandError
+
+TAINTED_HELD = 256  # FaultyLink.tainted: corrupted read payloads held (the last ones)
 
 # ----------------------------------------------------------------------------- specs
 
@@ -238,7 +241,9 @@ class FaultyLink:
         self.counts = {"attempts": 0, "dropped": 0, "corrupted": 0, "corrupt_rejected": 0, "corrupt_accepted": 0,
                        "delayed": 0, "late": 0, "muted": 0}
         self.first_muted_ns: int | None = None
-        self.tainted: list[bytes] = []  # payloads a corrupted reply would have carried (bounded)
+        # payloads a corrupted reply would have carried: the last TAINTED_HELD (a soak of hours
+        # must not grow memory with them; the counts above keep the totals)
+        self.tainted: deque[bytes] = deque(maxlen=TAINTED_HELD)
 
     # the client reads these for its stats
     @property
@@ -321,7 +326,7 @@ class FaultyLink:
         wire[i] ^= int(self.rng.integers(1, 256))
         native = self.codec.name == "native"
         at, end = (7, len(wire) - 1) if native else (3, len(wire) - 2)
-        if req.op == "read" and at <= i < end and len(self.tainted) < 4096:
+        if req.op == "read" and at <= i < end:
             # the payload (memory order) this reply would carry if the checksum let it through
             body = bytes(wire[at:end])
             if not native:

@@ -240,6 +240,8 @@ class HandIO:
         self.bus_losses = 0
         self.held_while_lost = 0  # track commands not written while the hand was lost
         self.loss_episodes: list[dict[str, int | None]] = []  # the first 50 and the latest
+        self.losses_recovered = 0  # every episode, held or not (loss_episodes is bounded)
+        self.loss_recovered_max_ns = -1  # the longest recovered episode: first unanswered -> answered
         self._watch_lock = threading.Lock()
         self._watch_stop = threading.Event()
         self._watch_thread: threading.Thread | None = None
@@ -386,6 +388,8 @@ class HandIO:
                 now = self.clock.now_ns()
                 ep = self.loss_episodes[-1]
                 ep["back_ns"] = now
+                self.losses_recovered += 1
+                self.loss_recovered_max_ns = max(self.loss_recovered_max_ns, now - int(ep["unanswered_ns"] or 0))
             with self._lock:
                 self._fb.lost = False
             self.events.log(now, "hand.bus_back", lost_ms=round((now - int(ep["unanswered_ns"] or 0)) * 1e-6, 3))

@@ -23,7 +23,6 @@ def safety_section(session: Session, pipe: Pipeline) -> dict[str, Any]:
     bridge = st.get("bridge", {})
     episodes = list(io.loss_episodes)
     final = episodes[-1] if episodes and episodes[-1]["back_ns"] is None else None
-    recovered = [e for e in episodes if e["back_ns"] is not None]
     inj = session.faults
     first_muted = inj.first_muted_ns() if inj is not None else None
     cam = pipe.camera_hold.summary()
@@ -40,9 +39,9 @@ def safety_section(session: Session, pipe: Pipeline) -> dict[str, Any]:
         # the same, from the injector's first swallowed request (ground truth of --bus-faults mute-after-s)
         "mute_to_safe_ms": None if final is None or first_muted is None else _ms(int(final["declared_ns"]) - first_muted),
         "bus_losses": int(io.bus_losses),
-        "bus_losses_recovered": len(recovered),
-        "bus_loss_recovered_max_ms": max((_ms(int(e["back_ns"]) - int(e["unanswered_ns"])) for e in recovered),
-                                         default=None),
+        # running figures of the hand thread: loss_episodes holds only the first and the latest 50
+        "bus_losses_recovered": int(io.losses_recovered),
+        "bus_loss_recovered_max_ms": _ms(io.loss_recovered_max_ns) if io.losses_recovered else None,
         "commands_held_while_lost": int(io.held_while_lost),
         **cam,
         "commands_out_of_range": out_of_range,

@@ -43,6 +43,7 @@ DEPTH_SCALE_M = 0.001
 DEPTH_K_PER_M = 0.005
 MAX_Z_M = 6.0
 NOISE_TABLE = 1 << 21
+DROP_MEMO = 512  # frame_draw memo: frame indices held (the camera asks about the last few)
 
 
 def d455_intrinsics(width: int = 640, height: int = 480) -> Intrinsics:
@@ -86,7 +87,10 @@ class NoiseTables:
         self.unif = rng.random(NOISE_TABLE).astype(np.float32)
         self.seed = int(seed)
         self._color: dict[float, np.ndarray] = {}
-        self._drop_u: dict[int, float] = {}
+        # frame_draw's memo: a preallocated table by frame index modulo DROP_MEMO (a session
+        # of hours asks about ever new frames; a dict of them grew and was cleared in saw teeth)
+        # (one (index, draw) tuple a slot, replaced whole: the camera thread and the loop both ask)
+        self._drop: list[tuple[int, float]] = [(-1, 0.0)] * DROP_MEMO
 
     def color_noise(self, sigma: float) -> np.ndarray:
         """int16 table round(sigma * N(0, 1)) for the colour noise (cached per sigma)."""
@@ -104,15 +108,15 @@ class NoiseTables:
         return self.frame_draw(frame_index) < p
 
     def frame_draw(self, frame_index: int) -> float:
-        """U(0, 1) draw of frame ``frame_index`` for the drop test (memoised: the camera and
-        its schedule ask several times per frame)."""
+        """U(0, 1) draw of frame ``frame_index`` for the drop test (memoised in a fixed table:
+        the camera and its schedule ask several times per frame, about frames close together)."""
         k = int(frame_index)
-        u = self._drop_u.get(k)
-        if u is None:
-            if len(self._drop_u) > 4096:
-                self._drop_u.clear()
-            u = self._drop_u[k] = float(np.random.default_rng(np.random.SeedSequence([self.seed, 4551, k])).random())
-        return u
+        slot = k % DROP_MEMO
+        entry = self._drop[slot]
+        if entry[0] != k:
+            entry = (k, float(np.random.default_rng(np.random.SeedSequence([self.seed, 4551, k])).random()))
+            self._drop[slot] = entry
+        return entry[1]
 
 
 def table_starts(offs: np.ndarray, n_pix: int, table_len: int = NOISE_TABLE) -> np.ndarray:
