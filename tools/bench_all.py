@@ -24,6 +24,7 @@ ORDER = [
     ("bench_kernels.py", []),
     ("bench_gesture.py", []),
     ("bench_intent.py", []),
+    ("bench_grip.py", []),
     ("bench_sim_render.py", []),
     ("bench_runtime.py", ["--minutes", "1"]),
     ("bench_record.py", ["--pairs", "2"]),
