@@ -200,8 +200,16 @@ PIPELINE_ROWS: list[tuple[str, str, Any, Callable[[Pipeline], Any]]] = [
     ("models", "detector_rate_hz", 12.5, lambda p: p.detector.period_ns == round(1e9 / 12.5)),
     ("camera", "width", 848, lambda p: p.camera.intrinsics.width == 848 and p.ring.color.shape[2] == 848),
     ("camera", "timeout_s", 2.5, lambda p: p.grabber.timeout_s == 2.5),
-    ("control", "force_threshold_n", 3.0, lambda p: p.controller.force_threshold_n == 3.0),
+    ("control", "force_threshold_n", 3.0, lambda p: p.controller.grip.thresholds_n[4] == 3.0),
     ("control", "hold_s", 1.25, lambda p: p.controller.hold_s == 1.25),
+    ("control", "grip_mode", "per_dof", lambda p: p.controller.grip.mode == "per_dof"
+     and p.controller.grip.thresholds_n[0] == p.controller.grip.default_n),
+    ("control", "grip_force_by_class", {"cup": 5.5}, lambda p: p.controller.grip.grip_target_n("cup") == 5.5
+     and p.controller.grip.grip_target_n("pitcher") == p.controller.grip.default_n),
+    ("control", "grip_finger_min_n", 1.7, lambda p: p.controller.grip.thresholds_n[0] == 1.7),
+    ("control", "squeeze_travel_deg", 7.0, lambda p: math.isclose(p.controller.squeeze_travel, math.radians(7.0))),
+    ("control", "squeeze_timeout_s", 0.6, lambda p: p.controller.squeeze_timeout_s == 0.6),
+    ("control", "preshape_prior", 0.25, lambda p: p.controller.preshape.prior == 0.25),
     ("control", "semi_fist", [10.0] * 6, lambda p: np.allclose(np.degrees(p.controller.semi_fist), 10.0)),
     ("hand", "id", 7, lambda p: p.rig.link.model.hand_id == 7),
     ("hand", "protocol", "modbus", lambda p: p.rig.link.server.protocol == "modbus"),

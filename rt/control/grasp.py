@@ -117,7 +117,6 @@ class GraspController:
         self.limits = HandLimits.from_angle_map(angle_map)
         self.hand_side = hand_side
         self.event_log = events  # optional rt.runtime.events.EventLog
-        self.force_threshold_n = float(c.force_threshold_n)
         self.grip = GripPlan(c, angle_map)
         self._lock_frac = SQUEEZE_LOCK_FRAC if self.grip.mode == "squeeze" else 1.0
         self.squeeze_travel = math.radians(float(c.squeeze_travel_deg))
@@ -231,6 +230,11 @@ class GraspController:
         """``locked`` written into ``out`` (bool [6]; no allocation, for per-frame telemetry)."""
         np.equal(self._dof_state, LOCKED, out=out)
         return out
+
+    @property
+    def force_threshold_n(self) -> float:
+        """control.force_threshold_n: the grip target of a class without its own."""
+        return self.grip.default_n
 
     @property
     def grip_target_n(self) -> float:
