@@ -127,20 +127,23 @@ def _make_recording(rs, path: Path, n: int, w: int = 640, h: int = 480) -> None:
 def test_recording_playback_through_real_pyrealsense2(tmp_path: Path) -> None:
     rs = _real_rs()
     path = tmp_path / "rec.db3"  # librealsense 2.59 records ROS 2 bags (.db3)
+    # 10 frames, >= 5 read back: the software device's recorder may drop a frame or two on a
+    # busy machine (4 of 6 came back once while a soak ran beside CI); the checks below hold
+    # for every frame that does
     try:
-        _make_recording(rs, path, 6)
+        _make_recording(rs, path, 10)
     except RuntimeError as exc:
         if "db3" not in str(exc):
             raise
         path = tmp_path / "rec.bag"
-        _make_recording(rs, path, 6)
+        _make_recording(rs, path, 10)
     src = open_camera({"source": "bag", "path": str(path)})
     frames = []
     with src:
         assert src.intrinsics.fx == pytest.approx(380.0) and src.intrinsics.ppy == pytest.approx(241.0)
         assert src.intrinsics.depth_scale == pytest.approx(0.001)
         with pytest.raises(CameraEndOfStream):
-            for _ in range(20):
+            for _ in range(30):
                 f = src.read(0.5)
                 frames.append((f.timestamp_s, f.timestamp_domain, int(f.color[0, 0, 0]), int(f.depth[240, 320])))
     assert len(frames) >= 5  # the first frame may be lost while the pipeline starts
