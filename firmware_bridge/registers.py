@@ -14,6 +14,9 @@ from enum import IntEnum, IntFlag
 
 DOF_NAMES: tuple[str, ...] = ("pinky", "ring", "middle", "index", "thumb_bend", "thumb_rotation")
 N_DOF = 6
+# DOF indices in that order
+FINGERS: tuple[int, ...] = (0, 1, 2, 3)  # pinky, ring, middle, index
+MIDDLE, INDEX, THUMB_BEND, THUMB_ROT = 2, 3, 4, 5
 
 RAW_MIN = 0
 RAW_MAX = 1000

@@ -102,15 +102,29 @@ class Preshape:
                out: np.ndarray) -> bool:
         """No leader yet: the semi-fist blended by ``prior`` toward the mean F(D) of every
         object on the table (each at its own distance)."""
-        if self.prior <= 0.0 or not objects:
+        if self.prior <= 0.0 or not self._mean_f(now, ((o, 1.0) for o in objects.values()), wrist, None):
             return False
+        return self._blend(semi_fist, self.prior, out)
+
+    def _mean_f(self, now: float, weighted: Any, wrist: np.ndarray, lead_id: str | None) -> bool:
+        """``self._f`` = the weighted mean of F(D) over (object or None, weight) pairs, the
+        object ``lead_id`` taken ``lead`` ahead; False when no object has a positive weight."""
         self._f[:] = 0.0
-        for cand in objects.values():
-            self._f_at(now, cand, wrist, None, self._g)
-            self._f += self._g
-        self._f /= len(objects)
-        out[:] = semi_fist + self.prior * (self._f - semi_fist)
-        self.weight = self.prior
+        total = 0.0
+        for cand, p in weighted:
+            if cand is None or not p > 0.0:
+                continue
+            self._f_at(now, cand, wrist, self.lead if cand.id == lead_id else None, self._g)
+            self._f += p * self._g
+            total += float(p)
+        if total <= 0.0:
+            return False
+        self._f /= total
+        return True
+
+    def _blend(self, semi_fist: np.ndarray, w: float, out: np.ndarray) -> bool:
+        out[:] = semi_fist + w * (self._f - semi_fist)
+        self.weight = w
         return True
 
     def reset(self) -> None:
@@ -166,19 +180,7 @@ class Preshape:
         ids = getattr(estimate, "score_ids", None)
         if scores is None or ids is None or len(ids) != len(scores):
             self._f_at(now, obj, wrist, self.lead, self._f)
-        else:
-            self._f[:] = 0.0
-            total = 0.0
-            for oid, p in zip(ids, scores, strict=True):
-                cand = objects.get(oid)
-                if cand is None or not p > 0.0:
-                    continue
-                self._f_at(now, cand, wrist, self.lead if oid == lead_id else None, self._g)
-                self._f += p * self._g
-                total += float(p)
-            if total <= 0.0:
-                return False
-            self._f /= total
-        out[:] = semi_fist + w * (self._f - semi_fist)
-        self.weight = w
-        return True
+        elif not self._mean_f(now, ((objects.get(oid), p) for oid, p in zip(ids, scores, strict=True)), wrist,
+                              lead_id):
+            return False
+        return self._blend(semi_fist, w, out)

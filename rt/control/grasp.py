@@ -78,10 +78,11 @@ from typing import Any
 
 import numpy as np
 
+from firmware_bridge.registers import FINGERS
 from rt.control.anticipation import Lead, Preshape
 from rt.control.closing import TwoStageClosing
 from rt.control.feedback import Command, ControlEvent, Feedback, as_feedback
-from rt.control.grip import FINGERS, GripPlan
+from rt.control.grip import GripPlan
 from rt.control.limits import HandLimits, deg_vec, rate_limit_into
 from rt.intent.base import SceneObject
 
@@ -476,12 +477,7 @@ class GraspController:
                                     extra_deg=round(math.degrees(float(self._extra[j])), 3))
                     else:
                         self._extra[j] = min(self._extra[j] + self.tighten_rate * dt, self.extra_rad)
-        for j in range(6):
-            if self._dof_state[j] == LOCKED:
-                self._target[j] = self._lock_angle[j]
-            else:
-                self._target[j] = self._final[j] + lim.close_sign[j] * self._extra[j]
-        lim.clip_into(self._target, self._target)
+        self._tightening_targets()
         reason: str | None = None
         detail: dict[str, Any] = {}
         if np.all(self._dof_state != FREE):
@@ -510,12 +506,11 @@ class GraspController:
                     grip_target_n=round(self.grip.effective_n, 3), after=reason)
         return True
 
-    def _squeezing(self, events: list[ControlEvent], now: float, fb: Feedback | None) -> None:
+    def _tightening_targets(self) -> None:
+        """The TIGHTENING targets by DOF state: locked -> its lock angle; squeezing ->
+        control.squeeze_travel_deg past it; free or contracted -> F's final angle plus its
+        extra contraction."""
         lim = self.limits
-        if fb is not None:
-            for j in range(6):
-                if self._dof_state[j] == SQUEEZING and self._reached(j, fb):
-                    self._lock(events, now, j, fb)  # the command stays past the object (_lock)
         for j in range(6):
             st = self._dof_state[j]
             if st == LOCKED:
@@ -525,6 +520,13 @@ class GraspController:
             else:
                 self._target[j] = self._final[j] + lim.close_sign[j] * self._extra[j]
         lim.clip_into(self._target, self._target)
+
+    def _squeezing(self, events: list[ControlEvent], now: float, fb: Feedback | None) -> None:
+        if fb is not None:
+            for j in range(6):
+                if self._dof_state[j] == SQUEEZING and self._reached(j, fb):
+                    self._lock(events, now, j, fb)  # the command stays past the object (_lock)
+        self._tightening_targets()
         squeezing = self._dof_state == SQUEEZING
         if not np.any(squeezing):
             self._enter(events, now, State.HOLD, reason="squeezed")

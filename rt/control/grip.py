@@ -28,9 +28,8 @@ from typing import Any
 
 import numpy as np
 
-RAW_MIN, RAW_MAX = 0, 1000
-THUMB_BEND = 4
-FINGERS = (0, 1, 2, 3)
+from firmware_bridge.registers import FINGERS, RAW_MAX, RAW_MIN, THUMB_BEND
+
 N_FINGERS = len(FINGERS)
 
 

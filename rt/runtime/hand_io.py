@@ -104,6 +104,16 @@ class HandCommand:
             raise ValueError(f"unknown command kind {self.kind!r} (known: {', '.join(KINDS)})")
 
 
+def _write_changed(values: np.ndarray | None, sent: np.ndarray, hand: Any, setter: str) -> bool:
+    """``hand.<setter>(values)`` for a per-DOF register block (SPEED_SET, FORCE_SET) when it
+    differs from what was last written (``sent``, updated; -1 = unknown); True when written."""
+    if values is None or not np.any(values != sent):
+        return False
+    getattr(hand, setter)(values)
+    sent[:] = values
+    return True
+
+
 class CommandMailbox:
     """One-slot, newest-wins mailbox between the loop and the hand thread."""
 
@@ -493,15 +503,9 @@ class HandIO:
         waiting = self._busy_since_ns
         self._begin_op()
         try:
-            fl = cmd.force_limits_raw
-            if fl is not None and np.any(fl != self._forces_sent):
-                self.hand.set_force_limits_raw(fl)
-                self._forces_sent[:] = fl
+            if _write_changed(cmd.force_limits_raw, self._forces_sent, self.hand, "set_force_limits_raw"):
                 self.force_limit_writes += 1
-            sp = cmd.speeds_raw
-            if sp is not None and np.any(sp != self._speeds_sent):
-                self.hand.set_speeds_raw(sp)
-                self._speeds_sent[:] = sp
+            if _write_changed(cmd.speeds_raw, self._speeds_sent, self.hand, "set_speeds_raw"):
                 self.speed_writes += 1
             self.hand.set_angles_rad(cmd.angles_rad)
         except HandValueError as exc:

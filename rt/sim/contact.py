@@ -37,14 +37,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from firmware_bridge.registers import FINGERS, INDEX, MIDDLE, N_DOF, THUMB_BEND, THUMB_ROT  # noqa: F401 (contact.THUMB_ROT)
 from rt.geometry.vectors import cross3
 from rt.jit import helper, kernel
 from rt.sim import arm
 from rt.sim.objects import CLASSES
 
-N_DOF = 6
-THUMB_BEND, THUMB_ROT, INDEX, MIDDLE = 4, 5, 3, 2
-FINGERS = (0, 1, 2, 3)
 FINGER_THETA_MAX = math.radians(92.82)  # RH56 proximal joint range (calib default)
 THUMB_THETA_MAX = math.radians(38.96)
 G = 9.81

@@ -566,22 +566,22 @@ class SimWorld:
         geo_alpha = geo_alpha.copy()
         geo_alpha[contact.THUMB_ROT] = np.nan
         if self._contact is None or self._contact.object_id != oid:
-            # onset: digits already past the object push it until it rests against them
-            self.pushed = np.isfinite(geo_alpha) & (self.hand_alpha > geo_alpha + math.radians(0.5))
-            self.touched = self.pushed.copy()
-            alpha = np.where(self.pushed, self.hand_alpha, geo_alpha)
+            # onset: every digit's contact is new
+            self.pushed = np.zeros(6, dtype=bool)
+            self.touched = np.zeros(6, dtype=bool)
+            alpha = geo_alpha
+            new = np.ones(6, dtype=bool)
         else:
             prev = self._contact.alpha_rad
             alpha = np.where(self.touched, prev, geo_alpha)
-            # a contact that appears behind a digit already closed past it (the hand moved
-            # so that its plane now cuts the object, e.g. a handle entering a curled finger):
-            # the object cannot pass through the digit, it rests against it: pushed
-            appeared = (~self.touched & np.isnan(prev) & np.isfinite(geo_alpha)
-                        & (self.hand_alpha > geo_alpha + math.radians(0.5)))
-            if np.any(appeared):
-                self.pushed = self.pushed | appeared
-                self.touched = self.touched | appeared
-                alpha = np.where(appeared, self.hand_alpha, alpha)
+            new = ~self.touched & np.isnan(prev)  # the object first comes into this digit's plane
+        # a new contact behind a digit already closed past it (at onset, or a handle entering
+        # a curled finger later): the object cannot pass through the digit, it rests against it
+        past = new & np.isfinite(geo_alpha) & (self.hand_alpha > geo_alpha + math.radians(0.5))
+        if np.any(past):
+            self.pushed = self.pushed | past
+            self.touched = self.touched | past
+            alpha = np.where(past, self.hand_alpha, alpha)
         reached = np.isfinite(alpha) & (self.hand_alpha >= alpha - math.radians(0.2))
         self.touched = self.touched | reached
         self._contact = contact.make_contact(oid, name, alpha)
@@ -610,7 +610,8 @@ class SimWorld:
             if callable(update):
                 update()  # the emulator's physics up to now (a bus read does it otherwise)
             angle_raw = np.asarray(hand_model.angle, dtype=float).copy()
-        if np.all(np.isfinite(angle_raw)):
+        angles_ok = bool(np.all(np.isfinite(angle_raw)))
+        if angles_ok:
             # the object meets the fingers where they are: the emulator's angles, not the
             # bus read-back (up to a cycle old: ~3 deg at full speed, which on a stiff
             # object is a force far past the actuator's stall and latches OVER_CURRENT)
@@ -624,7 +625,7 @@ class SimWorld:
             return None
         self._stale = False
         raw, k = c.to_emulator(angle_map)
-        if np.all(np.isfinite(angle_raw)):
+        if angles_ok:
             shift = squeeze_shift(raw - angle_raw, np.isfinite(raw) & (k > 0))
             if shift != 0.0:
                 thumb = contact.THUMB_BEND
@@ -635,7 +636,7 @@ class SimWorld:
         # a digit cannot be pressed harder than its actuator's stall force (it would give
         # way): the contact is never set more than stall_force / k past the finger
         stall_raw = float(getattr(getattr(hand_model, "params", None), "stall_force_raw", 1000.0))
-        if np.all(np.isfinite(angle_raw)):
+        if angles_ok:
             deep = np.isfinite(raw) & (k > 0)
             cap = angle_raw + stall_raw / np.where(deep, k, 1.0)
             raw = np.where(deep, np.minimum(raw, cap), raw)
