@@ -132,6 +132,15 @@ SCHEMA: dict[str, dict[str, Key]] = {
                                     "$XDG_CACHE_HOME/prosthand/ort; empty = optimise at every start"),
         "detector_rate_hz": Key(NUM, 15.0, "object detector worker rate (Hz; one run of the default model costs ~30 ms of "
                                 "CPU: 15 Hz is ~45 % of one core)", _range(0.1, 90.0)),
+        "detector_zoom": Key(NUM, 2.0, "foveated detection (rt.perception.detector_zoom): one detector run in "
+                             "detector_zoom_every looks at a window 1/zoom of the frame where the objects are, "
+                             "scaled up to the network input (small objects zoom x larger, same cost); 1 = every "
+                             "run on the whole frame (the paper's)", _range(1.0, 8.0)),
+        "detector_zoom_every": Key(int, 2, "with detector_zoom > 1: every this many-th detector run is zoomed "
+                                   "(2 = whole frame and window in turn)", _range(2, 100)),
+        "detector_zoom_margin": Key(NUM, 0.5, "the zoomed windows cover the union of the boxes seen in the last 2 s, "
+                                    "grown by this fraction of the window's size on each side (a missed neighbour "
+                                    "lies beside a found object, a table spacing away)", _range(0.0, 4.0)),
         "detector_tracker": Key(bool, True, "feed a box tracker (rt.perception.box_tracker) with every detector result; "
                                 "in the camera frame (no head compensation) the loop uses its predictions between "
                                 "detector results"),

@@ -101,6 +101,30 @@ def test_squeeze_stage_raises_the_fingers_in_contact_then_holds():
     assert ctrl._cmd[2] >= hand.angles[2] - 1e-9
 
 
+def test_release_opens_every_dof_from_where_it_is_not_from_its_command_past_the_object():
+    """After the squeeze a locked finger's command lies past the object (its force stop holds
+    it there). The release starts each DOF from its read-back angle, so all let go in the
+    same step; starting from the command, the finger went on pushing for several steps
+    while the thumb had already left (at 90 Hz, 6.6-11.6 N spikes at every release)."""
+    hand = SpringHand(contact_deg=(None, None, 40.0, 40.0, 20.0, None), k_n_per_deg=0.5)
+    ctrl = GraspController(control(), library(), AngleMap.load())
+    ctrl.reset([OBJ])
+    run(ctrl, hand)
+    sign = ctrl.limits.close_sign
+    # a real finger stops at the object while its command stays past it (the spring hand
+    # follows its command): the read-back 15 deg short of the command on the locked DOFs
+    fb = hand.feedback()
+    fb.angles_rad[2:5] = ctrl._cmd[2:5] - sign[2:5] * math.radians(15.0)
+    ctrl.request_release()
+    t = ctrl._last_now + 1 / 30
+    cmd = ctrl.step(t, (OBJ.xyz[0], OBJ.xyz[1], OBJ.xyz[2] - 0.04), t, committed(), fb)
+    assert cmd.state == State.RELEASE.value
+    step = ctrl.max_rate / 30  # one step's rate limit (10 deg at 300 deg/s)
+    for j in (2, 3, 4):  # every locked DOF opens from its read-back angle, at most one step
+        assert sign[j] * (fb.angles_rad[j] - cmd.angles_rad[j]) >= -1e-9
+        assert abs(cmd.angles_rad[j] - fb.angles_rad[j]) <= step + 1e-9
+
+
 def test_per_dof_mode_has_no_squeeze_stage():
     hand = SpringHand(contact_deg=(None, None, 40.0, 40.0, 20.0, None), k_n_per_deg=0.5)
     ctrl = GraspController(control(grip_mode="per_dof"), library(), AngleMap.load())
@@ -140,3 +164,28 @@ def test_sil_squeeze_balances_the_thumb_against_the_fingers():
     assert squeeze_shift(c, np.array([False, False, True, True, False, False])) == 0.0
     assert squeeze_shift(np.array([np.nan, np.nan, 0.5, 0.5, -5.0, np.nan]), touching) == 0.0
     assert math.isfinite(s)
+
+
+def test_hand_link_writes_a_falling_speed_before_the_angles_and_a_rising_one_after():
+    """Slow down first, speed up last: the slow approach acts before the new target; at a
+    release the opening target acts before the fast speed (a DOF held past the object is
+    not driven into it at speed 1000 for the write's latency)."""
+    clock = SimClock()
+    hand = FakeHand(clock)
+    order: list[str] = []
+    hand.set_speeds_raw = lambda r6: order.append(f"speed {int(r6[0])}")
+    base = hand.set_angles_rad
+
+    def angles(a6):  # noqa: ANN001, ANN202
+        order.append("angles")
+        base(a6)
+
+    hand.set_angles_rad = angles
+    io = HandIO(hand, clock, max_age_ns=10**9, lockstep=True)
+    for seq, sp in enumerate((1000, 25, 25, 1000, 1000), start=1):
+        io.post(HandCommand(np.zeros(6), clock.now_ns(), clock.now_ns(), seq, frame=seq, speeds_raw=np.full(6, sp)))
+        io.cycle()
+        clock.advance_ns(10_000_000)
+    # the first (speed unknown): before; 25 falls: before; 1000 rises: after the angles
+    assert order == ["speed 1000", "angles", "speed 25", "angles", "angles", "angles", "speed 1000", "angles"]
+    assert io.stats()["speed_writes"] == 3

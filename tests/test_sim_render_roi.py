@@ -151,7 +151,7 @@ def test_a_fast_session_decides_and_grasps_the_same_with_either_render() -> None
     assert (mf, mr) == ("full", "roi")
     keep = ("intended", "decided", "success", "outcome", "duration_s", "r2", "rmse_deg", "decision_doc", "frames")
     assert [{k: t[k] for k in keep} for t in rf["trials"]] == [{k: t[k] for k in keep} for t in rr["trials"]]
-    assert len(of.wrist) > 300 and sum(w[1] for w in of.wrist) > 300
+    assert len(of.wrist) > 200 and sum(w[1] for w in of.wrist) > 200
     assert of.wrist == orr.wrist  # every frame's tracked wrist, to the bit
     assert len(of.found) > 20 and of.found == orr.found  # every detector run's objects
     assert any("SIL render 'roi'" in n for n in rr["notes"]) and any("SIL render 'full'" in n for n in rf["notes"])

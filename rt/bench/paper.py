@@ -283,6 +283,20 @@ def run_bench(out: Path, trials: int = 10, jobs: int = 2, seed: int = 0, config:
     traces = [t for r in sorted(results, key=lambda r: r["index"]) for t in r["traces"]]
     figures = write_figures(doc, traces, out)
     doc["figures"] = [p.name for p in figures]
+    doc["files"] = ["bench.json", "bench.md", "trials.json", *doc["figures"]]
     write_json(out / "bench.json", doc)
+    write_json(out / "trials.json", trial_records(results, seed))
     write_markdown(doc, out / "bench.md")
     return doc
+
+
+def trial_records(results: list[dict[str, Any]], seed: int) -> dict[str, Any]:
+    """Every trial of the run, in plan order, as the session's report.json has it, with its
+    ``condition`` and ``unit`` (``trials.json``: what a researcher re-analyses, and what a
+    failure is diagnosed from)."""
+    rows = []
+    for r in sorted(results, key=lambda r: r["index"]):
+        for tr in r["trials"]:
+            rows.append({"condition": r["condition"], "unit": r["index"], **tr})
+    return {"format": "prosthand-bench-trials", "version": 1, "seed": seed, "clock": "simulated",
+            "trials": rows}

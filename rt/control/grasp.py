@@ -312,6 +312,13 @@ class GraspController:
             self._enter(events, now, State.RELEASE)
             self._done_reported = False
             self.closing.reset()  # open at the hand's speed
+            if fb is not None and np.all(np.isfinite(fb.angles_rad)) and self._have_cmd:
+                # a DOF commanded past the object (held there by its force stop) opens from
+                # where it is, not from its command: every DOF lets go at once, instead of the
+                # thumb leaving while a finger still pushes, now at the fast speed
+                sign = self.limits.close_sign
+                past = sign * (self._cmd - fb.angles_rad) > 0.0
+                self._cmd[past] = fb.angles_rad[past]
         self._release_requested = False
 
         fresh = fb is not None and fb.age_s <= self.feedback_max_age_s and np.all(np.isfinite(fb.angles_rad))

@@ -220,8 +220,17 @@ class Detector:
             graph_cache=resolve_dir(models_cfg.detector_graph_cache),
         )
 
-    def detect(self, bgr: np.ndarray) -> list[Detection]:
-        """Detections on one H x W x 3 uint8 BGR image, best score first, in its pixels."""
+    def detect(self, bgr: np.ndarray, window: tuple[int, int, int, int] | None = None) -> list[Detection]:
+        """Detections on one H x W x 3 uint8 BGR image, best score first, in its pixels.
+        ``window`` (x1, y1, x2, y2 px): run on that part of the image only, scaled up to the
+        network input (``rt.perception.detector_zoom``); boxes are still in image pixels."""
+        ox = oy = 0
+        if window is not None:
+            h, w = bgr.shape[:2]
+            x1, y1, x2, y2 = (int(v) for v in window)
+            if not (0 <= x1 < x2 <= w and 0 <= y1 < y2 <= h):
+                raise ValueError(f"detector window {window} is not inside the {w}x{h} image")
+            bgr, ox, oy = bgr[y1:y2, x1:x2], x1, y1
         pre = self.preprocess
         info = self.letterbox(bgr, self.session.input, rgb=bool(pre["rgb"]), scale=float(pre["scale"]))
         out = self.session.run()[self._out_name]
@@ -232,5 +241,5 @@ class Detector:
         for j, i in enumerate(keep):
             c = int(cand.class_ids[i])
             x1, y1, x2, y2 = (float(v) for v in boxes[j])
-            result.append(Detection(c, self.class_names[c], float(cand.scores[i]), (x1, y1, x2, y2)))
+            result.append(Detection(c, self.class_names[c], float(cand.scores[i]), (x1 + ox, y1 + oy, x2 + ox, y2 + oy)))
         return result

@@ -15,6 +15,12 @@ and only the compiled kernels are used. ``jit_ready=None`` means compiled from t
 With a ``BoxTracker`` (``tracker=``) every result also updates it at the frame's time
 (``time_of(frame)``, default ``frame.timestamp_s``), positions included, so the loop can
 ``predict`` between detector runs (``rt.perception.box_tracker``).
+
+With a ``ZoomSchedule`` (``zoom=``, ``rt.perception.detector_zoom``) some runs look at a
+zoomed window of the frame where the objects are: the detector is called with
+``window=(x1, y1, x2, y2)`` (``Detector.detect(bgr, window)``, or the callable's
+``fn(frame, window)``), detections cut by the window's inner edges are dropped, and every
+run's boxes tell the schedule where the objects are. ``new_scene()`` forgets them.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ import numpy as np
 
 from rt.perception.box_tracker import BoxTracker
 from rt.perception.detector import Detector
+from rt.perception.detector_zoom import Window, ZoomSchedule, inside_window
 from rt.perception.objects import ObjectEstimator
 
 
@@ -47,15 +54,16 @@ class DetectorPath:
         jit_ready: Callable[[], bool] | None = None,
         tracker: BoxTracker | None = None,
         time_of: Callable[[Any], float] | None = None,
+        zoom: ZoomSchedule | None = None,
     ) -> None:
         self.detector = detector
         if isinstance(detector, Detector) or hasattr(detector, "detect"):
             det = detector
 
-            def detections(frame: Any) -> Sequence[Any]:
-                return det.detect(frame.color)  # type: ignore[union-attr]
+            def detections(frame: Any, window: Window | None = None) -> Sequence[Any]:
+                return det.detect(frame.color, window) if window is not None else det.detect(frame.color)  # type: ignore[union-attr]
 
-            self._detections: Callable[[Any], Sequence[Any]] = detections
+            self._detections: Callable[..., Sequence[Any]] = detections
         elif callable(detector):
             self._detections = detector
         else:
@@ -67,6 +75,9 @@ class DetectorPath:
         self.time_of = time_of if time_of is not None else (lambda frame: float(frame.timestamp_s))
         self.reference_frames = 0  # frames estimated with the numpy reference
         self.last_detections: Sequence[Any] = []
+        self.zoom = zoom if zoom is not None and zoom.enabled else None
+        self.last_window: Window | None = None
+        self.cut_detections = 0  # dropped: cut by a zoomed window's inner edge
         m = tracker.max_tracks if tracker is not None else 0
         self._positions = np.full((max(m, 1), 3), np.nan)
 
@@ -82,8 +93,25 @@ class DetectorPath:
             self.jit = True
         return self.jit
 
+    def new_scene(self) -> None:
+        """A new table: the zoom schedule forgets where the last one's objects were."""
+        if self.zoom is not None:
+            self.zoom.new_scene()
+
     def __call__(self, frame: Any) -> list[FoundObject]:
-        dets = self._detections(frame)
+        window = None
+        if self.zoom is not None:
+            hw = _frame_hw(frame)
+            window = self.zoom.window(self.time_of(frame), hw)
+        self.last_window = window
+        if window is None:
+            dets = self._detections(frame)
+        else:
+            raw = self._detections(frame, window)
+            dets = inside_window(raw, window, hw)
+            self.cut_detections += len(raw) - len(dets)
+        if self.zoom is not None:
+            self.zoom.seen(self.time_of(frame), dets)
         self.last_detections = dets
         jit = self.uses_jit()
         if not jit:
@@ -106,3 +134,12 @@ class DetectorPath:
         if self.tracker is not None:
             self.tracker.update(dets, self.time_of(frame), self._positions[: len(dets)])
         return out
+
+
+def _frame_hw(frame: Any) -> tuple[int, int]:
+    """(height, width) of a frame's colour image (its intrinsics when it has no image)."""
+    color = getattr(frame, "color", None)
+    if color is not None and getattr(color, "ndim", 0) >= 2:
+        return int(color.shape[0]), int(color.shape[1])
+    intr = frame.intrinsics
+    return int(intr.height), int(intr.width)

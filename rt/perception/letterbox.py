@@ -6,8 +6,9 @@ YOLOv5/v8 and NanoDet reference pre-processing do) by
 centre of an ``h x w`` canvas filled with ``pad_value`` and writes the canvas into
 a model input buffer (NCHW or NHWC float32, BGR or RGB, times ``scale``). A box in
 model-input pixels maps back to the original image with ``x = (x' - pad_x) / s``.
-All buffers are allocated once per source image size; steady-state calls with the
-same camera resolution allocate nothing large.
+All buffers are allocated once per source image size (a few sizes are kept, so a full
+frame and a zoomed window of it can alternate: ``rt.perception.detector_zoom``);
+steady-state calls allocate nothing large.
 """
 
 from __future__ import annotations
@@ -46,20 +47,26 @@ class Letterbox:
         self.canvas = np.full((self.out_h, self.out_w, 3), self.pad_value, dtype=np.uint8)
         self._resized: np.ndarray | None = None
         self._info: LetterboxInfo | None = None
+        self._layouts: dict[tuple[int, int], tuple[LetterboxInfo, np.ndarray]] = {}
 
     def _layout(self, h: int, w: int) -> LetterboxInfo:
         if self._info is not None and self._info.src_hw == (h, w):
             return self._info
-        s = min(self.out_h / h, self.out_w / w)
-        nh = min(self.out_h, max(1, int(round(h * s))))
-        nw = min(self.out_w, max(1, int(round(w * s))))
-        if self.position == "center":
-            px, py = (self.out_w - nw) // 2, (self.out_h - nh) // 2
-        else:
-            px, py = 0, 0
+        cached = self._layouts.get((h, w))
+        if cached is None:
+            s = min(self.out_h / h, self.out_w / w)
+            nh = min(self.out_h, max(1, int(round(h * s))))
+            nw = min(self.out_w, max(1, int(round(w * s))))
+            if self.position == "center":
+                px, py = (self.out_w - nw) // 2, (self.out_h - nh) // 2
+            else:
+                px, py = 0, 0
+            if len(self._layouts) >= 8:  # a few source sizes alternate (the full frame, a zoomed window)
+                self._layouts.clear()
+            cached = self._layouts[(h, w)] = (LetterboxInfo(scale=s, pad_x=px, pad_y=py, src_hw=(h, w)),
+                                              np.empty((nh, nw, 3), dtype=np.uint8))
         self.canvas[...] = self.pad_value
-        self._resized = np.empty((nh, nw, 3), dtype=np.uint8)
-        self._info = LetterboxInfo(scale=s, pad_x=px, pad_y=py, src_hw=(h, w))
+        self._info, self._resized = cached
         return self._info
 
     def place(self, bgr: np.ndarray) -> LetterboxInfo:

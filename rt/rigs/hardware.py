@@ -85,6 +85,7 @@ class HardwareRig(Rig):
         from rt.camera.open import open_camera
         from rt.perception.detector import Detector
         from rt.perception.detector_path import DetectorPath
+        from rt.perception.detector_zoom import ZoomSchedule
         from rt.perception.objects import ObjectEstimator
         from rt.rigs.hand_link import HandLink
 
@@ -116,7 +117,8 @@ class HardwareRig(Rig):
         if "error" in made:
             raise made["error"]
         self.detector = made["detector"]
-        self.path = DetectorPath(self.detector, ObjectEstimator(), tracker=_tracker(self.cfg))
+        self.path = DetectorPath(self.detector, ObjectEstimator(), tracker=_tracker(self.cfg),
+                                 zoom=ZoomSchedule.from_config(self.cfg.models))
         self.camera.open()
 
     def describe(self) -> RigInfo:

@@ -91,6 +91,7 @@ class SilRig(Rig):
                  hand_port: str | None = None) -> None:
         from calib.angle_map import AngleMap
         from rt.perception.detector_path import DetectorPath
+        from rt.perception.detector_zoom import ZoomSchedule
         from rt.perception.objects import ObjectEstimator
         from rt.sim.camera import SimCamera
         from rt.sim.detector import SimDetector
@@ -117,7 +118,8 @@ class SilRig(Rig):
         self.angle_map = AngleMap.load(cfg.hand.calibration or None)
         self.sim_detector = SimDetector.from_config(self.world, cfg)
         # the detector stage's boxes -> the real object estimator on the rendered depth
-        self.path = DetectorPath(self._sim_detections, ObjectEstimator(), tracker=_tracker(cfg))
+        self.path = DetectorPath(self._sim_detections, ObjectEstimator(), tracker=_tracker(cfg),
+                                 zoom=ZoomSchedule.from_config(cfg.models))
         # [sim] render: "roi" renders only what the pipeline reads (lockstep only: the detector
         # runs on the frame just rendered); a listener that reads whole frames needs "full"
         self.render_setting = str(getattr(cfg.sim, "render", "auto"))
@@ -205,9 +207,9 @@ class SilRig(Rig):
         return [("hand", check_hand(self.hand))]
 
     # ---------------------------------------------------------------- frames
-    def _sim_detections(self, frame: Frame) -> list:
+    def _sim_detections(self, frame: Frame, window: tuple[int, int, int, int] | None = None) -> list:
         with self.lock:
-            dets = self.sim_detector.detect_frame(frame)
+            dets = self.sim_detector.detect_frame(frame, window)
             if dets:  # "roi" render: the depth the estimates read (no-op in "full")
                 self.world.render_depth(frame, [d.box for d in dets],
                                         grow=max(0.5, float(self.path.estimator.plane_margin)))

@@ -92,8 +92,9 @@ class HandCommand:
     seq: int = 0
     kind: str = "track"
     frame: int = -1
-    # SPEED_SET per DOF (int [6]) to write before the angles when it differs from what the
-    # hand runs at (two-stage closing); None: leave the hand's speeds as they are
+    # SPEED_SET per DOF (int [6]) to write when it differs from what the hand runs at
+    # (two-stage closing): before the angles when a speed falls, after them when speeds only
+    # rise; None: leave the hand's speeds as they are
     speeds_raw: np.ndarray | None = None
     # FORCE_SET per DOF (int [6]) to write first when it differs from what the hand has (the
     # grasp's force targets, rt.control.grip); None: leave it
@@ -505,9 +506,18 @@ class HandIO:
         try:
             if _write_changed(cmd.force_limits_raw, self._forces_sent, self.hand, "set_force_limits_raw"):
                 self.force_limit_writes += 1
-            if _write_changed(cmd.speeds_raw, self._speeds_sent, self.hand, "set_speeds_raw"):
+            # a speed that only rises goes after the angles, so the new target acts first: a
+            # DOF held past the object by its force stop (squeeze, tightening) is not driven
+            # into it at the new speed before the release's opening command arrives (at 90 Hz
+            # the read-back showed 6.6-11.6 N spikes at every release against a 4 N grip); a
+            # speed that falls goes before, so the slow approach acts before the new target
+            rising = cmd.speeds_raw is not None and bool(np.all(self._speeds_sent >= 0)) and \
+                bool(np.all(cmd.speeds_raw >= self._speeds_sent))
+            if not rising and _write_changed(cmd.speeds_raw, self._speeds_sent, self.hand, "set_speeds_raw"):
                 self.speed_writes += 1
             self.hand.set_angles_rad(cmd.angles_rad)
+            if rising and _write_changed(cmd.speeds_raw, self._speeds_sent, self.hand, "set_speeds_raw"):
+                self.speed_writes += 1
         except HandValueError as exc:
             self._busy_since_ns = waiting  # refused (before the write, or by the hand): no evidence either way
             self.rejected += 1

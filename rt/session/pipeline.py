@@ -137,7 +137,8 @@ class Pipeline:
         else:
             self.controller = GraspController(cfg.control, self.library, self.angle_map, hand_side=cfg.intent.hand_side,
                                               events=events, hand_speed=int(cfg.hand.speed))
-        self.ids = ObjectIds()
+        # one object named by several classes is one object, the library's classes preferred
+        self.ids = ObjectIds(prefer=self.library.classes())
         self.gc = IdleCollector()
         self.notifier = Notifier()
         self.status_cb: Callable[[], None] | None = None
@@ -307,6 +308,9 @@ class Pipeline:
         self.intent.reset([])
         self.controller.reset([])
         self.detector.reset()
+        path = getattr(self.rig, "path", None)
+        if path is not None and hasattr(path, "new_scene"):
+            path.new_scene()  # the zoomed detector window forgets the last table
         self.det_seen = -1
         self.est = None
         self.trace.reset()
@@ -354,7 +358,9 @@ class Pipeline:
         found = self.tframe.found(res)  # into the tracking frame
         if found is None:
             return
-        assigned = self.ids.assign(found)
+        # the hand guard needs objects that stand still: the gravity-aligned frame (in the
+        # camera frame a head turn moves them too, which it cannot tell from the hand)
+        assigned = self.ids.assign(found, self.wrist if self.wrist_ok and self.tframe.gravity else None)
         if not assigned:
             return
         self.tframe.assigned(found, assigned)

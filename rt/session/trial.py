@@ -14,6 +14,7 @@ DoC at the decision and the grasp duration.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -78,11 +79,38 @@ class ObjectIds:
     A detection of class c takes the id of the known object of class c when there is
     exactly one; among several, the nearest within ``match_m``; otherwise a new id
     (``c``, ``c#2``, ...). ``known`` keeps every object seen in this scene with its latest
-    estimate (a missed detection does not make an object vanish)."""
+    estimate (a missed detection does not make an object vanish).
 
-    def __init__(self, match_m: float = 0.15) -> None:
+    One object, several classes: a real detector names an object differently from run to
+    run (a small bowl is "bowl" in one run, "orange" or "donut" in the next; docs/sim.md
+    "SIL detector stage"), and class-aware NMS may report both for one box. A detection of
+    class c with no known object of c within ``match_m`` that lies within ``merge_m`` of a
+    known object of another class is that object: its score is added to the object's
+    evidence for c, and the object's class is the one with the most evidence, a class in
+    ``prefer`` (the gesture library's: what this user grasps) counting ``prefer_weight``
+    times its score. The id stays the one it was given first. ``merge_m`` = 0 keeps every
+    class apart (the earlier rule).
+
+    The hand in the box: once the wrist (``assign(..., wrist=)``) is within ``guard_m`` of a
+    known object, the hand covers part of its box, and the object estimator's centre (the
+    nearest cluster of the box's depth) can jump onto the hand, ~0.1 m toward the camera. A
+    new estimate that moves such an object by more than ``jump_m`` is not taken: the object
+    keeps its position (table objects do not move while the hand approaches them; counted
+    in ``held_updates``). ``guard_m`` = 0 takes every estimate."""
+
+    def __init__(self, match_m: float = 0.15, merge_m: float = 0.06, prefer: Sequence[str] = (),
+                 prefer_weight: float = 2.0, guard_m: float = 0.40, jump_m: float = 0.04) -> None:
         self.match_m = match_m
+        self.guard_m = float(guard_m)
+        self.jump_m = float(jump_m)
+        self.held_updates = 0
+        self.last_held: list[str] = []
+        self.merge_m = float(merge_m)
+        self.prefer = frozenset(prefer)
+        self.prefer_weight = float(prefer_weight)
         self._known: dict[str, SceneObject] = {}
+        self._evidence: dict[str, dict[str, float]] = {}
+        self.reclassified = 0  # objects whose class changed on evidence (this scene)
 
     @property
     def known(self) -> list[SceneObject]:
@@ -90,6 +118,8 @@ class ObjectIds:
 
     def reset(self) -> None:
         self._known = {}
+        self._evidence = {}
+        self.reclassified = 0
 
     def get(self, oid: str | None) -> SceneObject | None:
         return None if oid is None else self._known.get(oid)
@@ -105,12 +135,44 @@ class ObjectIds:
         o = self._known.get(oid)
         return o.class_name if o is not None else oid
 
-    def assign(self, found: list[Any]) -> list[SceneObject]:
-        """Ids for one detector run's objects (``rt.rigs.FoundObject``: class, centre, size, ...)."""
+    def evidence(self, oid: str) -> dict[str, float]:
+        """Summed (weighted) detector scores per class of one object."""
+        return dict(self._evidence.get(oid, {}))
+
+    def _weight(self, cls: str, score: float) -> float:
+        return score * (self.prefer_weight if cls in self.prefer else 1.0)
+
+    def _other_class_near(self, cls: str, xyz: np.ndarray) -> SceneObject | None:
+        if self.merge_m <= 0.0:
+            return None
+        best, best_d = None, self.merge_m
+        for o in self._known.values():
+            if o.class_name == cls:
+                continue
+            d = float(np.linalg.norm(np.asarray(o.xyz) - xyz))
+            if d < best_d:
+                best, best_d = o, d
+        return best
+
+    def _held(self, obj: SceneObject, xyz: np.ndarray, wrist: np.ndarray | None) -> bool:
+        """Whether the new estimate ``xyz`` of ``obj`` is refused (the hand is in its box)."""
+        if wrist is None or self.guard_m <= 0.0:
+            return False
+        old = np.asarray(obj.xyz)
+        return bool(np.linalg.norm(old - wrist) < self.guard_m and np.linalg.norm(xyz - old) > self.jump_m)
+
+    def assign(self, found: list[Any], wrist: np.ndarray | None = None) -> list[SceneObject]:
+        """Ids for one detector run's objects (``rt.rigs.FoundObject``: class, centre, size,
+        box, score; best score first); ``wrist``: the wrist now, in the objects' frame (the
+        hand guard), or None."""
+        if wrist is not None and not np.all(np.isfinite(wrist)):
+            wrist = None
+        self.last_held: list[str] = []  # ids whose new estimate this run refused
         out: list[SceneObject] = []
         used: set[str] = set()
         for f in found:
-            cls, xyz, size = f[0], f[1], f[2]
+            cls, xyz, size = f[0], np.asarray(f[1], dtype=float), f[2]
+            score = float(f[4]) if len(f) > 4 else 1.0
             cands = [o for o in self._known.values() if o.class_name == cls and o.id not in used]
             best = None
             if len(cands) == 1 and sum(1 for g in found if g[0] == cls) == 1:
@@ -119,6 +181,14 @@ class ObjectIds:
                 d = [float(np.linalg.norm(np.asarray(o.xyz) - xyz)) for o in cands]
                 i = int(np.argmin(d))
                 best = cands[i] if d[i] < self.match_m else None
+            if best is None:
+                near = self._other_class_near(cls, xyz)
+                if near is not None:
+                    ev = self._evidence.setdefault(near.id, {})
+                    ev[cls] = ev.get(cls, 0.0) + self._weight(cls, score)
+                    if near.id in used:
+                        continue  # the same box named twice in one run: the evidence is all it adds
+                    best = near
             if best is not None:
                 oid = best.id
             else:
@@ -127,7 +197,17 @@ class ObjectIds:
                 while oid in taken:
                     oid, n = f"{cls}#{n}", n + 1
             used.add(oid)
-            obj = SceneObject(oid, cls, tuple(float(v) for v in xyz), tuple(float(v) for v in size))
+            ev = self._evidence.setdefault(oid, {})
+            if best is None or best.class_name == cls:
+                ev[cls] = ev.get(cls, 0.0) + self._weight(cls, score)
+            name = max(ev, key=lambda c: ev[c]) if ev else cls
+            if best is not None and name != best.class_name:
+                self.reclassified += 1
+            if best is not None and self._held(best, xyz, wrist):
+                self.held_updates += 1
+                self.last_held.append(oid)
+                xyz, size = np.asarray(best.xyz), best.size if best.size is not None else size
+            obj = SceneObject(oid, name, tuple(float(v) for v in xyz), tuple(float(v) for v in size))
             self._known[oid] = obj
             out.append(obj)
         return out

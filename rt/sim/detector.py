@@ -74,6 +74,7 @@ COCO80_FILE = Path(__file__).resolve().parents[2] / "models_onnx" / "coco80.txt"
 CALIBRATION_FILE = Path(__file__).with_name("detector_calibration.json")
 CALIBRATION_FORMAT = "prosthand-sim-detector-calibration/1"
 MODELS = ("calibrated", "geometric")
+NET_INPUT_HW = (320, 416)  # the shipped detector's input (the geometric model has no table to read it from)
 PRIOR_REFERENCES = 2.0  # strength of the pooled table against a class's own (in references)
 
 DESCRIPTION = {
@@ -341,31 +342,50 @@ class SimDetector:
             self._draws[key] = d
         return d
 
-    def detect_at(self, t: float, frame_index: int) -> list[Detection]:
+    def detect_at(self, t: float, frame_index: int,
+                  window: tuple[int, int, int, int] | None = None) -> list[Detection]:
         """Detections for the frame captured at session time t (index seeds the noise; the
-        occlusion is that of the world's render of this frame index)."""
+        occlusion is that of the world's render of this frame index). ``window`` (x1, y1, x2,
+        y2 px): the run looks at that part of the frame only, scaled up to the network input
+        (``rt.perception.detector_zoom``): each object's visible part is clipped to it, and
+        its network size (and so its score) and box noise follow the window's scale."""
         self.calls += 1
         intr = self.world.intrinsics
         dets: list[Detection] = []
         objs = self.visible_objects(t, frame_index)
         if objs and not objs[0]["occlusion_known"] and self.model == "calibrated":
             self.unrendered_frames += 1
+        full_scale = self._net_scale(intr.height, intr.width)
+        scale, sigma = full_scale, self.edge_sigma_px
+        lo_x, lo_y, hi_x, hi_y = 0.0, 0.0, intr.width - 1.0, intr.height - 1.0
+        if window is not None:
+            wx1, wy1, wx2, wy2 = (int(v) for v in window)
+            scale = self._net_scale(wy2 - wy1, wx2 - wx1)
+            sigma = self.edge_sigma_px * full_scale / scale  # the same network-pixel error, finer in the frame
+            lo_x, lo_y, hi_x, hi_y = float(wx1), float(wy1), wx2 - 1.0, wy2 - 1.0
         for rec in objs:
             k, name, box = rec["index"], rec["class"], rec["box"]
+            if window is not None:
+                rec = dict(rec)
+                cb = (max(box[0], lo_x), max(box[1], lo_y), min(box[2], hi_x), min(box[3], hi_y))
+                area = (box[2] - box[0]) * (box[3] - box[1])
+                inside = (max(cb[2] - cb[0], 0.0) * max(cb[3] - cb[1], 0.0) / area) if area > 0 else 0.0
+                rec["visible"] = rec["visible"] * inside
+                box = cb
             rng = np.random.default_rng(np.random.SeedSequence([self.seed, 7331, int(frame_index), k]))
             miss = rng.random() < self.miss_p
-            noise = rng.normal(0.0, self.edge_sigma_px, 4)
+            noise = rng.normal(0.0, sigma, 4)
             if self.model == "geometric":
                 score = float(rng.uniform(*self.score_range))
                 found = [(name, score)] if not miss and rec["visible"] >= max(self.min_visible, 0.3) else []
             else:
-                found = [] if miss or rec["visible"] < self.min_visible else self._scores(rec, rng)
+                found = [] if miss or rec["visible"] < self.min_visible else self._scores(rec, rng, scale)
             if not found:
                 continue
-            x1 = float(np.clip(box[0] + noise[0], 0, intr.width - 1))
-            y1 = float(np.clip(box[1] + noise[1], 0, intr.height - 1))
-            x2 = float(np.clip(box[2] + noise[2], 0, intr.width - 1))
-            y2 = float(np.clip(box[3] + noise[3], 0, intr.height - 1))
+            x1 = float(np.clip(box[0] + noise[0], lo_x, hi_x))
+            y1 = float(np.clip(box[1] + noise[1], lo_y, hi_y))
+            x2 = float(np.clip(box[2] + noise[2], lo_x, hi_x))
+            y2 = float(np.clip(box[3] + noise[3], lo_y, hi_y))
             if x2 - x1 < 2 or y2 - y1 < 2:
                 continue
             for cls, score in found:
@@ -373,13 +393,18 @@ class SimDetector:
         dets.sort(key=lambda d: -d.score)
         return dets
 
-    def _scores(self, rec: dict[str, Any], rng: np.random.Generator) -> list[tuple[str, float]]:
-        """(class, score) reported for one object (calibrated model), threshold applied."""
+    def _net_scale(self, h: float, w: float) -> float:
+        """Network-input pixels per image pixel of an h x w image (the letterbox scale)."""
+        hw = self.calibration.input_hw if self.calibration is not None else NET_INPUT_HW
+        return min(hw[0] / h, hw[1] / w)
+
+    def _scores(self, rec: dict[str, Any], rng: np.random.Generator, net: float) -> list[tuple[str, float]]:
+        """(class, score) reported for one object (calibrated model; ``net``: network pixels
+        per image pixel), threshold applied."""
         cal = self.calibration
         assert cal is not None
         name = rec["class"]
         draw = self._draw_for(rec["index"], name)
-        net = min(cal.input_hw[0] / self.world.intrinsics.height, cal.input_hw[1] / self.world.intrinsics.width)
         size = rec["size_px"] * net
         a, b = math.sqrt(cal.rho), math.sqrt(1.0 - cal.rho)
         out = []
@@ -396,6 +421,6 @@ class SimDetector:
         t, index = self.world.last_render
         return self.detect_at(t, index)
 
-    def detect_frame(self, frame: Any) -> list[Detection]:
+    def detect_frame(self, frame: Any, window: tuple[int, int, int, int] | None = None) -> list[Detection]:
         """Detections for a ``Frame`` from ``SimCamera`` (uses its timestamp and index)."""
-        return self.detect_at(frame.timestamp_s, frame.index)
+        return self.detect_at(frame.timestamp_s, frame.index, window)
