@@ -272,6 +272,10 @@ SCHEMA: dict[str, dict[str, Key]] = {
     "intent": {
         "method": Key(str, "reach-goal", "reach-goal (default: goal inference on the objects' pre-grasp points, docs/intent.md) | mtr-gie (the paper's) | head-vmc | hand-vmc | static-mc", _choice("reach-goal", "mtr-gie", "head-vmc", "hand-vmc", "static-mc")),
         "hand_side": Key(str, "right", "prosthesis side", _choice("right", "left")),
+        "replay_late_objects": Key(bool, True, "an object first found after the reach began, before the commit, joins "
+                                   "the candidates: the estimator restarts on the whole table and replays the trial's "
+                                   "wrist path so far (gravity-aligned tracking frame only); false = the earlier rule "
+                                   "(a new object restarts the estimate only before the wrist has moved 5 cm)"),
         "min_points": Key(int, 3, "MTR-GIE: no estimate from fewer wrist samples (paper: n >= 3)", _range(3, 1000)),
         "still_m": Key(NUM, 0.01, "MTR-GIE: no estimate while the track's RMS spread is below this (m)", _range(0.0, 1.0)),
         "commit_frames": Key(int, 8, "MTR-GIE commit: same running estimate over this many frames", _range(1, 1000)),

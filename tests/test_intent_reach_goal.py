@@ -313,3 +313,29 @@ def test_peak_speed_needs_consecutive_frames_only_for_a_reach_seen_from_rest():
     one = settled_at(ReachGoal(goal_peak_frames=1, goal_settle_frac=1.0), full)
     four = settled_at(ReachGoal(goal_peak_frames=4, goal_settle_frac=1.0), full)
     assert one is not None and four == one + 3  # from rest: the frames are counted
+
+
+def test_a_late_object_replayed_gives_the_estimate_of_knowing_it_from_the_start():
+    """intent.replay_late_objects: the pipeline restarts the estimator on the grown table and
+    replays the wrist path so far (rt.session.pipeline.replay). The result equals an
+    estimator that knew every object from the first sample; without the replay the intended
+    object, found mid-reach, was never a candidate and the reach committed to a neighbour."""
+    from rt.session.pipeline import replay
+
+    w = reach((0.15 + 0.05, ROW_Z - 0.10))  # toward c's pre-grasp point
+    half = len(w) // 2
+    known_from_start = ReachGoal()
+    known_from_start.reset(OBJ)
+    ref = feed(known_from_start, w[:half])[-1]
+    late = ReachGoal()
+    late.reset(OBJ[:2])  # c not detected yet
+    before = feed(late, w[:half])[-1]
+    assert before.running in ("a", "b")  # c is no candidate
+    got = replay(late, OBJ, w[:half])
+    assert got.running == ref.running == "c"
+    np.testing.assert_allclose(late.posterior(), known_from_start.posterior())
+    assert got.committed == ref.committed
+    # the rest of the reach goes on from there as if nothing had been missed
+    a, b = feed(late, w[half:])[-1], feed(known_from_start, w[half:])[-1]
+    assert a.committed == b.committed == "c"
+    assert replay(ReachGoal(), OBJ, w[:0]) is None  # no samples yet: nothing to estimate

@@ -38,7 +38,16 @@ class ShadowIntent(PipelineListener):
         self._commit = {m: None for m in self.methods}
 
     def on_objects(self, pipe: Any, objects: list, reset: bool) -> None:
-        if reset:
+        history = pipe.wrist_history() if reset and hasattr(pipe, "replays") and pipe.replays() else None
+        if reset and history is not None and len(history):
+            # an object found mid-reach: every method replays the path so far, as the pipeline's
+            # estimator does (a paired comparison on the same table)
+            from rt.session.pipeline import replay
+
+            for m, est in self.estimators.items():
+                e = replay(est, objects, history)
+                self._note_commit(pipe, m, e, int(round(float(history[-1, 0]) * 1e9)))
+        elif reset:
             self._reset(objects)
         else:  # as the pipeline does: the estimators see the table again (head-turn compensation),
             for est in self.estimators.values():  # a second detector result that agrees confirms it
@@ -53,11 +62,13 @@ class ShadowIntent(PipelineListener):
             return
         t = snap.frame_time_ns * 1e-9
         for m, est in self.estimators.items():
-            e = est.update(t, snap.wrist)
-            if e.committed is not None and self._commit[m] is None:
-                obj = pipe.ids.get(e.committed)
-                correct = None if obj is None else pipe.rig.is_intended(pipe.tframe.to_camera(obj.xyz), snap.frame_time_ns)
-                self._commit[m] = (pipe.ids.class_of(e.committed), snap.frame_time_ns, correct)
+            self._note_commit(pipe, m, est.update(t, snap.wrist), snap.frame_time_ns)
+
+    def _note_commit(self, pipe: Any, m: str, e: Any, frame_time_ns: int) -> None:
+        if e is not None and e.committed is not None and self._commit[m] is None:
+            obj = pipe.ids.get(e.committed)
+            correct = None if obj is None else pipe.rig.is_intended(pipe.tframe.to_camera(obj.xyz), frame_time_ns)
+            self._commit[m] = (pipe.ids.class_of(e.committed), frame_time_ns, correct)
 
     def on_trial_end(self, pipe: Any, record: Any) -> None:
         out: dict[str, Any] = {}

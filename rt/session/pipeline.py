@@ -63,6 +63,19 @@ def shared_tracker(rig: Rig) -> SharedTracker | None:
     return tr if isinstance(tr, SharedTracker) else None
 
 
+def replay(estimator: Any, objects: list, history: np.ndarray) -> Any:
+    """Restart ``estimator`` on ``objects`` and feed it ``history`` ([n, 4]: t, x, y, z):
+    what it would estimate now had it known the whole table from the start. Returns the last
+    estimate (None without samples)."""
+    estimator.reset(objects)
+    if hasattr(estimator, "objects_confirmed"):
+        estimator.objects_confirmed = True  # found by a later run: the table has been seen again
+    est = None
+    for row in history:
+        est = estimator.update(float(row[0]), row[1:4])
+    return est
+
+
 class Pipeline:
     """The components of a session on ``rig`` and the per-frame stages (module docstring)."""
 
@@ -155,6 +168,10 @@ class Pipeline:
         self.fb = HandFeedback()
         self.wrist = np.zeros(3)
         self.wrist_ok = False
+        # the trial's wrist path fed to the estimator (intent.replay_late_objects): 60 s at 90 Hz
+        self.replay_late = bool(cfg.intent.replay_late_objects)
+        self.hist = np.zeros((5400, 4))
+        self.hist_n = 0
         self.slot = -1
         self.last_seq = -1
         self.min_seq = -1
@@ -313,6 +330,7 @@ class Pipeline:
             path.new_scene()  # the zoomed detector window forgets the last table
         self.det_seen = -1
         self.est = None
+        self.hist_n = 0
         self.trace.reset()
         self.tframe.new_scene()  # (the head orientation was re-anchored by TrialFlow.begin, under the rig's lock)
 
@@ -382,14 +400,23 @@ class Pipeline:
             self._set_objects_confirmed(True)
         est = self.est
         restart = len(known) > n_known and (est is None or (est.committed is None and est.travel_m < 0.05))
-        if restart:
+        late = (not restart and len(known) > n_known and est is not None and est.committed is None
+                and self.replays())
+        if restart and not self.replays():
             # an object missed by the first detection, seen before the reach got going:
             # restart the estimate with the full table
             self.intent.reset(known)
             self.est = None
             self.events.log(self.clock.now_ns(), "trial.objects_added", self.loop.frames, objects=[o.id for o in known])
+        elif restart or late:
+            # (intent.replay_late_objects) found after the first detection, before the commit:
+            # the whole table, and the wrist path so far replayed, as if known from the start
+            self.est = replay(self.intent, known, self.wrist_history())
+            self.events.log(self.clock.now_ns(), "trial.objects_added", self.loop.frames,
+                            objects=[o.id for o in known], replayed=self.hist_n, late=late,
+                            committed=None if self.est is None else self.est.committed)
         if listeners:
-            listeners.on_objects(self, known, restart)
+            listeners.on_objects(self, known, restart or late)
 
     def _set_objects_confirmed(self, ok: bool) -> None:
         if hasattr(self.intent, "objects_confirmed"):  # MTR-GIE's single-object commit
@@ -408,7 +435,24 @@ class Pipeline:
 
     def _st_intent(self, ctx: Any) -> None:
         if self.have_frame and self.wrist_ok and self.trials.phase == "reach":
-            self.est = self.intent.update(self.frame_time_s(), self.wrist)
+            t = self.frame_time_s()
+            self.est = self.intent.update(t, self.wrist)
+            if self.hist_n < self.hist.shape[0]:  # the trial's wrist path (tracking frame), for a replay
+                row = self.hist[self.hist_n]
+                row[0] = t
+                row[1:4] = self.wrist
+                self.hist_n += 1
+
+    def replays(self) -> bool:
+        """Whether a table that grows restarts the estimator with a replay of the wrist path
+        (``intent.replay_late_objects``, in the gravity-aligned frame, where the path and the
+        objects share one frame however the head turned)."""
+        return self.replay_late and self.tframe.gravity and self.hist_n > 0
+
+    def wrist_history(self) -> np.ndarray:
+        """The current trial's wrist samples fed to the estimator: [n, 4] (t s, x, y, z m,
+        tracking frame), a view valid until the next frame."""
+        return self.hist[: self.hist_n]
 
     def _st_control(self, ctx: Any) -> None:
         self.cmd_angles = None
