@@ -19,6 +19,7 @@ ORDER = [
     ("bench_bridge.py", []),
     ("bench_models.py", []),
     ("bench_tracker.py", []),
+    ("bench_zoom.py", []),
     ("bench_detector_coldstart.py", ["--repeats", "1"]),
     ("bench_hand.py", []),
     ("bench_kernels.py", []),
