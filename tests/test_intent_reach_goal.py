@@ -320,7 +320,7 @@ def test_a_late_object_replayed_gives_the_estimate_of_knowing_it_from_the_start(
     replays the wrist path so far (rt.session.pipeline.replay). The result equals an
     estimator that knew every object from the first sample; without the replay the intended
     object, found mid-reach, was never a candidate and the reach committed to a neighbour."""
-    from rt.session.pipeline import replay
+    from rt.session.wrist_path import replay
 
     w = reach((0.15 + 0.05, ROW_Z - 0.10))  # toward c's pre-grasp point
     half = len(w) // 2
@@ -339,3 +339,42 @@ def test_a_late_object_replayed_gives_the_estimate_of_knowing_it_from_the_start(
     a, b = feed(late, w[half:])[-1], feed(known_from_start, w[half:])[-1]
     assert a.committed == b.committed == "c"
     assert replay(ReachGoal(), OBJ, w[:0]) is None  # no samples yet: nothing to estimate
+
+
+def test_the_wrist_path_replays_in_chunks_and_catches_up_to_the_full_replay():
+    """rt.session.wrist_path.WristPath: one sample a frame in steady state (the plain feed);
+    after ``restart`` on a grown table the path again, ``chunk`` samples a frame, no estimate
+    while it catches up, and then exactly what ``replay`` gives."""
+    from rt.session.wrist_path import WristPath, replay
+
+    w = reach((0.15 + 0.05, ROW_Z - 0.10))
+    half = len(w) // 2
+    plain = ReachGoal()
+    plain.reset(OBJ[:2])
+    est = ReachGoal()
+    est.reset(OBJ[:2])
+    path = WristPath(est, capacity=500, chunk=8)
+    for row in w[:half]:  # steady state: the same estimates as feeding the estimator directly
+        a, b = path.step(float(row[0]), row[1:4]), plain.update(float(row[0]), row[1:4])
+        assert a is not None and a.running == b.running and a.committed == b.committed
+    assert path.restart(OBJ) and path.catching_up
+    ref = ReachGoal()
+    frames_behind = 0
+    for i, row in enumerate(w[half:], start=half):
+        got = path.step(float(row[0]), row[1:4])
+        want = replay(ref, OBJ, w[: i + 1])
+        if got is None:
+            frames_behind += 1
+            continue
+        assert got.running == want.running and got.committed == want.committed
+        np.testing.assert_allclose(est.posterior(), ref.posterior())
+    assert 1 <= frames_behind <= math.ceil(half / 7)  # 8 fed, 1 new a frame: a few frames, not one stall
+    assert not path.catching_up and path.replays == 1
+    # a full array feeds new samples directly and refuses to replay
+    small = WristPath(ReachGoal(), capacity=3)
+    small.estimator.reset(OBJ)
+    for row in w[:5]:
+        assert small.step(float(row[0]), row[1:4]) is not None
+    assert small.full and not small.restart(OBJ)
+    small.clear()
+    assert small.n == 0 and not small.full and not small.restart(OBJ)

@@ -42,7 +42,7 @@ class ShadowIntent(PipelineListener):
         if reset and history is not None and len(history):
             # an object found mid-reach: every method replays the path so far, as the pipeline's
             # estimator does (a paired comparison on the same table)
-            from rt.session.pipeline import replay
+            from rt.session.wrist_path import replay
 
             for m, est in self.estimators.items():
                 e = replay(est, objects, history)

@@ -51,6 +51,7 @@ from rt.runtime.service import Notifier
 from rt.runtime.workers import CameraGrabber, DetectorWorker
 from rt.session.listeners import FrameSnapshot, Listeners, PipelineListener
 from rt.session.trial import STATE_CODES, ObjectIds, Trace, TrialFlow, TrialRecord
+from rt.session.wrist_path import WristPath
 
 STAGES_RT = ("acquire", "objects", "marker", "intent", "control", "command", "trial", "telemetry")
 STAGES_LOCKSTEP = ("acquire", "objects", "marker", "intent", "control", "command", "hand", "trial", "telemetry")
@@ -61,19 +62,6 @@ def shared_tracker(rig: Rig) -> SharedTracker | None:
     """The box tracker the rig's detector path feeds (``DetectorPath(tracker=SharedTracker)``), if any."""
     tr = getattr(getattr(rig, "path", None), "tracker", None)
     return tr if isinstance(tr, SharedTracker) else None
-
-
-def replay(estimator: Any, objects: list, history: np.ndarray) -> Any:
-    """Restart ``estimator`` on ``objects`` and feed it ``history`` ([n, 4]: t, x, y, z):
-    what it would estimate now had it known the whole table from the start. Returns the last
-    estimate (None without samples)."""
-    estimator.reset(objects)
-    if hasattr(estimator, "objects_confirmed"):
-        estimator.objects_confirmed = True  # found by a later run: the table has been seen again
-    est = None
-    for row in history:
-        est = estimator.update(float(row[0]), row[1:4])
-    return est
 
 
 class Pipeline:
@@ -168,10 +156,9 @@ class Pipeline:
         self.fb = HandFeedback()
         self.wrist = np.zeros(3)
         self.wrist_ok = False
-        # the trial's wrist path fed to the estimator (intent.replay_late_objects): 60 s at 90 Hz
+        # the trial's wrist path, fed to the estimator through it (intent.replay_late_objects): 60 s at 90 Hz
         self.replay_late = bool(cfg.intent.replay_late_objects)
-        self.hist = np.zeros((5400, 4))
-        self.hist_n = 0
+        self.wrist_path = WristPath(self.intent, capacity=5400)
         self.slot = -1
         self.last_seq = -1
         self.min_seq = -1
@@ -330,7 +317,7 @@ class Pipeline:
             path.new_scene()  # the zoomed detector window forgets the last table
         self.det_seen = -1
         self.est = None
-        self.hist_n = 0
+        self.wrist_path.clear()
         self.trace.reset()
         self.tframe.new_scene()  # (the head orientation was re-anchored by TrialFlow.begin, under the rig's lock)
 
@@ -410,11 +397,12 @@ class Pipeline:
             self.events.log(self.clock.now_ns(), "trial.objects_added", self.loop.frames, objects=[o.id for o in known])
         elif restart or late:
             # (intent.replay_late_objects) found after the first detection, before the commit:
-            # the whole table, and the wrist path so far replayed, as if known from the start
-            self.est = replay(self.intent, known, self.wrist_history())
+            # the whole table, and the wrist path so far replayed over the next frames
+            # (rt.session.wrist_path), as if known from the start
+            self.wrist_path.restart(known)
+            self.est = None
             self.events.log(self.clock.now_ns(), "trial.objects_added", self.loop.frames,
-                            objects=[o.id for o in known], replayed=self.hist_n, late=late,
-                            committed=None if self.est is None else self.est.committed)
+                            objects=[o.id for o in known], replayed=self.wrist_path.n, late=late)
         if listeners:
             listeners.on_objects(self, known, restart or late)
 
@@ -435,24 +423,20 @@ class Pipeline:
 
     def _st_intent(self, ctx: Any) -> None:
         if self.have_frame and self.wrist_ok and self.trials.phase == "reach":
-            t = self.frame_time_s()
-            self.est = self.intent.update(t, self.wrist)
-            if self.hist_n < self.hist.shape[0]:  # the trial's wrist path (tracking frame), for a replay
-                row = self.hist[self.hist_n]
-                row[0] = t
-                row[1:4] = self.wrist
-                self.hist_n += 1
+            # one sample a frame; after a restart on a grown table, the path again in chunks
+            est = self.wrist_path.step(self.frame_time_s(), self.wrist)
+            self.est = est if est is not None or not self.wrist_path.catching_up else None
 
     def replays(self) -> bool:
         """Whether a table that grows restarts the estimator with a replay of the wrist path
         (``intent.replay_late_objects``, in the gravity-aligned frame, where the path and the
         objects share one frame however the head turned)."""
-        return self.replay_late and self.tframe.gravity and self.hist_n > 0
+        return self.replay_late and self.tframe.gravity and self.wrist_path.n > 0 and not self.wrist_path.full
 
     def wrist_history(self) -> np.ndarray:
         """The current trial's wrist samples fed to the estimator: [n, 4] (t s, x, y, z m,
         tracking frame), a view valid until the next frame."""
-        return self.hist[: self.hist_n]
+        return self.wrist_path.history()
 
     def _st_control(self, ctx: Any) -> None:
         self.cmd_angles = None
