@@ -172,6 +172,12 @@ SCHEMA: dict[str, dict[str, Key]] = {
     },
     "library": {
         "path": Key(str, "", "gesture library JSON; empty = the shipped default library"),
+        "unknown_class": Key(str, "nearest_size", "a detected class with no entry: nearest_size (the entry whose "
+                             "object is nearest in size, within unknown_size_tolerance; a bowl the detector calls "
+                             "'orange' gets the bowl's gesture) | power_grasp (the default power grasp, the earlier rule)",
+                             _choice("nearest_size", "power_grasp")),
+        "unknown_size_tolerance": Key(NUM, 0.2, "nearest_size: largest size mismatch (|sorted sizes difference| / "
+                                      "|entry size|) that still takes an entry", _range(0.0, 10.0)),
     },
     "loop": {
         "rate_hz": Key(int, 30, "control loop rate", _choice(30, 60, 90)),

@@ -151,3 +151,22 @@ def test_shipped_default_library():
         assert e.cloud_m is not None and len(e.provenance["demos"]) == 3
         alpha = np.degrees(e.function.evaluate(e.d_end))
         assert np.all(alpha > 20) and np.all(alpha < 100), (e.class_name, alpha)
+
+
+def test_an_unknown_class_takes_the_entry_nearest_in_size_when_asked(small_lib, caplog):
+    """[library] unknown_class = "nearest_size" (a session's default): a class with no entry
+    takes the entry whose object is nearest in size within the tolerance (a bowl the
+    detector calls "orange" gets the bowl's gesture), else the default power grasp."""
+    cup = next(e for e in small_lib.entries if e.class_name == "cup")
+    assert small_lib.unknown_class == "power_grasp"  # the library's own default: eval and build unchanged
+    assert small_lib.lookup("orange", size_m=cup.size_m * 1.05).is_default
+    small_lib.unknown_class = "nearest_size"
+    with caplog.at_level(logging.WARNING, logger="rt.gesture.library"):
+        r = small_lib.lookup("orange", size_m=cup.size_m[::-1] * 1.05)  # orientation does not matter
+    assert r.entry.class_name == "cup" and not r.is_default and r.size_mismatch == pytest.approx(0.05, abs=1e-6)
+    assert "'cup' entry, the object nearest in size" in r.warning and any("nearest in size" in m for m in caplog.messages)
+    assert small_lib.lookup("crate", size_m=np.array([0.5, 0.4, 0.3])).is_default  # nothing near enough
+    assert small_lib.lookup("orange").is_default  # no size observed
+    small_lib.unknown_size_tolerance = 0.01
+    assert small_lib.lookup("orange", size_m=cup.size_m * 1.05).is_default
+    assert small_lib.lookup("cup", size_m=cup.size_m * 3).entry.class_name == "cup"  # a known class is unaffected

@@ -27,8 +27,13 @@ of the observed cloud registered onto the stored one (an entry without a cloud h
 fitness 0); without a
 cloud, score = - size mismatch; without size or cloud, the first entry in file
 order. Size mismatch = |sort(size_obs) - sort(size_entry)| / |sort(size_entry)|
-(extents sorted, so it does not depend on orientation). No entry of the class -> the
-built-in default power grasp (:func:`default_power_grasp`) and a warning.
+(extents sorted, so it does not depend on orientation). No entry of the class -> with
+``unknown_class = "nearest_size"`` (a session's, from ``[library] unknown_class``, the
+config's default; a library object's own default is ``"power_grasp"``) and an observed size, the entry (this hand's, else mirrored) nearest in size when its mismatch is
+at most ``unknown_size_tolerance`` (0.2): a real detector names a small bowl "orange" or
+"donut", an orange the library does not know is apple-sized; otherwise, or with
+``"power_grasp"``, the built-in default power grasp (:func:`default_power_grasp`). Both
+with a warning.
 """
 
 from __future__ import annotations
@@ -220,6 +225,9 @@ def _numbers(x: Any, n: int) -> bool:
 
 
 MAX_D_M = 10.0  # a hand-object distance beyond this is not a reach
+# a class with no entry takes the entry nearest in size when the size mismatch is at most this
+# (0.2: the SIL bowl seen as "orange" is 0.05 from the bowl entry; a mouse is 0.32 from the cup)
+UNKNOWN_SIZE_TOLERANCE = 0.2
 MAX_F_DEG = 1000.0  # |F(D)| beyond this (over its own range) is not a joint angle
 
 
@@ -313,6 +321,12 @@ class GestureLibrary:
         self.entries: list[LibraryEntry] = list(entries or [])
         self.source = source
         self.version = version  # of the file it was loaded from; save() writes VERSION
+        # a class with no entry: "nearest_size" takes the entry whose object is nearest in size
+        # (size_mismatch <= unknown_size_tolerance), else the default power grasp;
+        # "power_grasp" (the library's own default, so library eval and build keep their
+        # figures): always the default power grasp. A session sets it from [library] unknown_class.
+        self.unknown_class = "power_grasp"
+        self.unknown_size_tolerance = UNKNOWN_SIZE_TOLERANCE
 
     @classmethod
     def load(cls, path: str | os.PathLike[str] | None = None) -> GestureLibrary:
@@ -360,6 +374,13 @@ class GestureLibrary:
         same = [e for e in self.entries if e.class_name.lower() == key and e.hand == hand]
         candidates = same or [_mirrored(e) for e in self.entries if e.class_name.lower() == key]
         if not candidates:
+            near = self._nearest_size(size_m, hand)
+            if near is not None:
+                entry, sm = near
+                msg = (f"no gesture library entry for class {class_name!r} ({hand} hand); using the {entry.class_name!r} "
+                       f"entry, the object nearest in size (mismatch {sm:.2f} <= {self.unknown_size_tolerance:g})")
+                log.warning(msg)
+                return LookupResult(entry, None, msg, score=-sm, size_mismatch=sm, candidates=0)
             msg = f"no gesture library entry for class {class_name!r} ({hand} hand); using the default power grasp"
             log.warning(msg)
             return LookupResult(default_power_grasp(), None, msg, candidates=0)
@@ -383,6 +404,21 @@ class GestureLibrary:
         if fit is None and cloud is not None and chosen.cloud_m is not None:
             fit = register(cloud, chosen.cloud_m, seed=seed).symmetric_fitness
         return LookupResult(chosen, fit, None, score=score, size_mismatch=sm, candidates=len(candidates))
+
+
+    def _nearest_size(self, size_m: np.ndarray | None, hand: str) -> tuple[LibraryEntry, float] | None:
+        """The entry (this hand's, else mirrored) whose object is nearest to ``size_m`` within
+        the tolerance, with its mismatch; None when the rule is off, no size is known or
+        nothing is near enough."""
+        if self.unknown_class != "nearest_size" or size_m is None or not np.all(np.isfinite(size_m)):
+            return None
+        pool = [e for e in self.entries if e.hand == hand] or [_mirrored(e) for e in self.entries]
+        best: tuple[LibraryEntry, float] | None = None
+        for e in pool:
+            sm = size_mismatch(size_m, e.size_m)
+            if sm <= self.unknown_size_tolerance and (best is None or sm < best[1]):
+                best = (e, sm)
+        return best
 
 
 def _mirrored(e: LibraryEntry) -> LibraryEntry:

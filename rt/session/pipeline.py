@@ -127,6 +127,8 @@ class Pipeline:
         except ValueError as exc:
             raise ConfigError(f"{cfg.source}: intent.method = {cfg.intent.method!r}: {exc}") from None
         self.library = GestureLibrary.load(cfg.library.path or None)
+        self.library.unknown_class = str(cfg.library.unknown_class)
+        self.library.unknown_size_tolerance = float(cfg.library.unknown_size_tolerance)
         self.user_controlled = str(cfg.control.controller) == "static-mc"
         if self.user_controlled:
             from rt.control.static_session import StaticMcSession
