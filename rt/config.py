@@ -209,6 +209,18 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "lead_s": Key(NUM, 0.12, "command F(D) at the distance the wrist will have this long from now (the hand's "
                       "command-to-motion latency and rate limit; 0 = the paper's F(D) of the current D) (s)",
                       _range(0.0, 1.0)),
+        "speed_envelope": Key(NUM, 0.0, "0..1: raise each DOF's F(D) command this far toward the earliest pose from which "
+                              "the DOF can still follow F the rest of the reach at control.dof_speed_deg_s (the wrist's "
+                              "approach speed from D's slope; rt.control.anticipation.SpeedEnvelope); 0 (default) = F(D), as the paper",
+                              _range(0.0, 1.0)),
+        "dof_speed_deg_s": Key(list, [185.6, 185.6, 185.6, 185.6, 62.3, 102.8], "per DOF: the hand's closing speed at "
+                               "SPEED_SET 1000 (deg/s; default: the RH56DFX's 2000 / 1600 / 1380 register units/s over "
+                               "the default angle map), scaled by hand.speed; 0 = no speed envelope for that DOF",
+                               _vec(6, 0.0, 2000.0)),
+        "handover": Key(str, "no_reversal", "at the commit, a DOF already closed past the committed object's F(D) "
+                        "(by the pre-shape or the semi-fist) holds its commanded angle until F(D) reaches it instead of "
+                        "opening first and closing again (never past the two-stage boundary before F's final angle): "
+                        "no_reversal | direct (the paper's: F(D) at once)", _choice("no_reversal", "direct")),
         "controller": Key(str, "sggm", "sggm (the paper's SG-GM: F(D) of the committed object) | static-mc (the paper's "
                           "Static-MC baseline: the object's final static gesture closed at control.static_speed_deg_s on the "
                           "user's myoelectric trigger; SIL only, where the simulated user selects and triggers)",
@@ -470,14 +482,29 @@ def load_config(path: str | Path | None = None, overrides: dict[str, dict[str, A
     return Config(sections, source)
 
 
-def default_toml() -> str:
-    """The full default configuration as commented TOML (``prosthand config show``)."""
+#: The paper's methods where this project's defaults differ (``prosthand config show
+#: --paper``): MTR-GIE, the semi-fist until the commit, F(D) of the current D from the
+#: commit on, one-speed closing, every DOF locked at the force threshold.
+PAPER_OVERRIDES: dict[str, dict[str, Any]] = {
+    "intent": {"method": "mtr-gie"},
+    "control": {"preshape": False, "preshape_prior": 0.0, "lead_s": 0.0, "handover": "direct", "two_stage_closing": False, "grip_mode": "per_dof"},
+}
+
+
+def default_toml(overrides: dict[str, dict[str, Any]] | None = None) -> str:
+    """The full default configuration as commented TOML (``prosthand config show``), with
+    ``overrides`` (e.g. ``PAPER_OVERRIDES``) in place of the defaults they name."""
+    over = overrides or {}
     lines: list[str] = []
     for section, keys in SCHEMA.items():
         lines.append(f"[{section}]")
         for name, key in keys.items():
             lines.append(f"# {key.doc}")
-            lines.append(f"{name} = {_toml_value(key.default)}")
+            if name in over.get(section, {}):
+                lines.append(f"# (default: {_toml_value(key.default)})")
+                lines.append(f"{name} = {_toml_value(over[section][name])}")
+            else:
+                lines.append(f"{name} = {_toml_value(key.default)}")
         lines.append("")
     return "\n".join(lines)
 

@@ -210,6 +210,11 @@ PIPELINE_ROWS: list[tuple[str, str, Any, Callable[[Pipeline], Any]]] = [
     ("control", "squeeze_travel_deg", 7.0, lambda p: math.isclose(p.controller.squeeze_travel, math.radians(7.0))),
     ("control", "squeeze_timeout_s", 0.6, lambda p: p.controller.squeeze_timeout_s == 0.6),
     ("control", "preshape_prior", 0.25, lambda p: p.controller.preshape.prior == 0.25),
+    ("control", "handover", "direct", lambda p: p.controller.no_reversal is False),
+    ("control", "speed_envelope", 0.4, lambda p: p.controller.envelope.k == 0.4
+     and p.controller.preshape.envelope is p.controller.envelope),
+    ("control", "dof_speed_deg_s", [100.0, 100.0, 100.0, 100.0, 50.0, 0.0],
+     lambda p: np.allclose(np.degrees(p.controller.envelope.v), [100.0] * 4 + [50.0, 0.0])),
     ("control", "semi_fist", [10.0] * 6, lambda p: np.allclose(np.degrees(p.controller.semi_fist), 10.0)),
     ("hand", "id", 7, lambda p: p.rig.link.model.hand_id == 7),
     ("hand", "protocol", "modbus", lambda p: p.rig.link.server.protocol == "modbus"),
@@ -271,3 +276,24 @@ def test_hand_speed_and_force_limit_are_written_to_the_hand(from_target, mode, e
     opts = RunOptions(sim=True, fast=True, trials=1, progress=False, exit_after_first_command=True)
     Session(cfg, opts, rig=rig).run()
     assert kept["model"].speed_set.tolist() == [400] * 6 and kept["model"].force_set.tolist() == expected
+
+
+def test_config_show_paper_prints_the_papers_methods_as_a_loadable_file(tmp_path, capsys):
+    import tomllib
+
+    from rt.config import PAPER_OVERRIDES
+
+    assert main(["config", "show", "--paper"]) == 0
+    text = capsys.readouterr().out
+    path = tmp_path / "paper.toml"
+    path.write_text(text)
+    cfg = load_config(path)
+    for section, keys in PAPER_OVERRIDES.items():
+        for key, value in keys.items():
+            assert getattr(getattr(cfg, section), key) == value, (section, key)
+    assert tomllib.loads(text)["intent"]["method"] == "mtr-gie"
+    assert "# (default: \"reach-goal\")" in text
+    with _pipeline(PAPER_OVERRIDES) as pipe:
+        c = pipe.controller
+        assert type(pipe.intent).__name__ == "MtrGie" and not c.preshape.enabled and c.lead.lead_s == 0.0
+        assert not c.envelope.enabled and not c.no_reversal and not c.closing.enabled

@@ -125,3 +125,49 @@ def test_prior_preshape_takes_the_mean_gesture_of_the_table_before_a_leader():
     assert not Preshape(lib, limits, "right", True, 0.5, 0.9, 0.0, prior=0.0).into(0.0, None, objects, wrist, semi, out)
     assert not Preshape(lib, limits, "right", False, 0.5, 0.9, 0.0, prior=1.0).into(0.0, None, objects, wrist, semi, out)
     assert not full.into(0.0, None, {}, wrist, semi, out)
+
+
+def _line(a0_deg, a1_deg, d_min=0.05, d_max=0.35):
+    """A gesture whose DOFs all go linearly from a0 (at d_max) to a1 (at d_min)."""
+    from rt.gesture.sggm import GestureFunction
+
+    a0, a1 = np.radians(np.asarray(a0_deg, float)), np.radians(np.asarray(a1_deg, float))
+    c = np.zeros((6, 5))
+    c[:, 1] = -(a1 - a0) / (d_max - d_min)
+    c[:, 0] = a0 - c[:, 1] * d_max
+    return GestureFunction(c, d_min, d_max)
+
+
+def test_speed_envelope_starts_a_dof_early_only_where_f_outruns_its_speed():
+    from rt.control.anticipation import SpeedEnvelope
+
+    # 60 deg over 0.30 m at 0.3 m/s: F rises at 60 deg/s; DOF 0 may close at 30 deg/s, DOF 1 at 120
+    f = _line([0.0] * 6, [60.0] * 6)
+    v = np.radians([30.0, 120.0, 0.0, 0.0, 0.0, 0.0])
+    env = SpeedEnvelope(v, np.ones(6), 1.0)
+    d = 0.25
+    out = f.evaluate(d).copy()
+    env.apply(f, d, 0.3, out)
+    # DOF 0: it must already be where it can still reach F(d_min) = 60 deg at 30 deg/s
+    t_left = (d - 0.05) / 0.3
+    assert math.degrees(out[0]) == pytest.approx(60.0 - 30.0 * t_left, abs=1e-6)
+    assert out[0] > f.evaluate(d)[0]
+    assert out[1] == pytest.approx(f.evaluate(d)[1])  # fast enough: F(D) itself
+    assert np.allclose(out[2:], f.evaluate(d)[2:])  # speed 0: no envelope
+    half = f.evaluate(d).copy()
+    SpeedEnvelope(v, np.ones(6), 0.5).apply(f, d, 0.3, half)
+    assert half[0] == pytest.approx(0.5 * (f.evaluate(d)[0] + out[0]))
+    for k, speed in ((0.0, 0.3), (1.0, 0.0), (1.0, -0.2)):  # off, wrist still, moving away
+        same = f.evaluate(d).copy()
+        SpeedEnvelope(v, np.ones(6), k).apply(f, d, speed, same)
+        assert np.array_equal(same, f.evaluate(d))
+
+
+def test_lead_reports_the_wrists_approach_speed():
+    lead = Lead(0.0)
+    for k in range(6):
+        lead.ahead(k / 30, 0.5 - 0.3 * k / 30, 0.05)
+    assert lead.speed_m_s == pytest.approx(0.3)
+    for k in range(6, 12):
+        lead.ahead(k / 30, 0.5, 0.05)  # stopped
+    assert lead.speed_m_s == 0.0

@@ -427,3 +427,28 @@ def test_with_the_prior_preshape_the_intent_stage_already_follows_the_tables_ges
     f = linear_function()
     want = np.clip(f.evaluate(rec[19][4]), amap.alpha_min_rad, amap.alpha_max_rad)
     np.testing.assert_allclose(rec[19][2], want, atol=1e-9)
+
+
+def _after_commit(handover):
+    """A reach whose semi-fist is closed past F(D) at the commit (no pre-shape, no lead)."""
+    c = cfg(lead_s=0.0, preshape=False, speed_envelope=0.0, handover=handover, two_stage_closing=False,
+            semi_fist=[40.0, 40.0, 40.0, 40.0, 20.0, 30.0])
+    ctrl = GraspController(c, library(), AngleMap.load())
+    ctrl.reset([OBJ])
+    rec = run_reach(ctrl, SpringHand(), n_steps=60, commit_at=10, speed_m_s=0.25)
+    return [r for r in rec[10:] if r[1] == "GRASPING"]
+
+
+def test_no_reversal_handover_holds_a_dof_closed_past_f_until_f_gets_there():
+    f = linear_function()
+    held, direct = _after_commit("no_reversal"), _after_commit("direct")
+    semi = np.radians([40.0, 40.0, 40.0, 40.0, 20.0])
+    assert f.evaluate(held[0][4])[0] < semi[0]  # at the commit F(D) is more open than the pose
+    a_held = np.array([r[2][:5] for r in held])
+    a_direct = np.array([r[2][:5] for r in direct])
+    assert np.all(np.diff(a_held, axis=0) >= -1e-12)  # never opens
+    np.testing.assert_allclose(a_held[0], semi, atol=1e-9)
+    assert np.any(np.diff(a_direct, axis=0) < -1e-3)  # the paper's: opens to F(D) first
+    # once F(D) has passed the held angle the command is F(D) again
+    late = held[-1]
+    np.testing.assert_allclose(late[2], f.evaluate(late[4]), atol=1e-9)

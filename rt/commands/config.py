@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 
-from rt.config import default_toml, load_config
+from rt.config import PAPER_OVERRIDES, default_toml, load_config
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -21,7 +21,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     check.add_argument("file")
     check.add_argument("--json", action="store_true", help="print the merged config as JSON")
     check.set_defaults(func=_check)
-    show = csub.add_parser("show", help="print the default configuration as commented TOML")
+    show = csub.add_parser("show", help="print the default configuration as commented TOML",
+                           description="Print every key with its default as commented TOML (a config file to "
+                           "edit). --paper: the paper's methods in place of this project's defaults where they "
+                           "differ (intent.method mtr-gie, no pre-shape or lead, the direct "
+                           "handover, one-speed closing, per-DOF force locks), each marked with its default.")
+    show.add_argument("--paper", action="store_true", help="the paper's methods (to reproduce its results)")
     show.set_defaults(func=_show)
 
 
@@ -35,5 +40,5 @@ def _check(args: argparse.Namespace) -> int:
 
 
 def _show(args: argparse.Namespace) -> int:
-    print(default_toml())
+    print(default_toml(PAPER_OVERRIDES if args.paper else None))
     return 0

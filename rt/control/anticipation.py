@@ -23,6 +23,14 @@ paper:
 - **lead** (``control.lead_s``): F is evaluated at the distance the wrist will have
   ``lead_s`` from now (D + dD/dt * lead_s, dD/dt from a least-squares line through the last
   ``LEAD_WINDOW_S`` of D), never below d_min: the fingers get there when the wrist does.
+- **speed envelope** (``control.speed_envelope``, ``SpeedEnvelope``): each DOF is raised
+  toward the earliest pose from which it can still follow F at its own speed
+  (``control.dof_speed_deg_s``) the rest of the reach; the RH56's thumb bend (62 deg/s) is
+  slower than F late in many reaches. Off by default (it did not pay in the SIL bench).
+
+The handover at the commit (``control.handover``: a DOF already closed past F holds until
+F reaches it) is in ``rt.control.grasp``. All off (``rt.config.PAPER_OVERRIDES``) is the
+paper's controller.
 """
 
 from __future__ import annotations
@@ -33,6 +41,7 @@ from typing import Any
 import numpy as np
 
 LEAD_WINDOW_S = 0.15  # D's slope from this much of its history
+ENVELOPE_SAMPLES = 12  # distances between d_min and D at which the speed envelope looks ahead
 HISTORY = 32  # samples kept (> 90 Hz x LEAD_WINDOW_S)
 
 
@@ -45,10 +54,12 @@ class Lead:
         self._d = np.zeros(HISTORY)
         self._n = 0
         self._i = 0
+        self.speed_m_s = 0.0  # the wrist's approach speed (-dD/dt) of the last ``ahead``; 0 = unknown
 
     def reset(self) -> None:
         self._n = 0
         self._i = 0
+        self.speed_m_s = 0.0
 
     def ahead(self, t: float, d: float, d_min: float) -> float:
         """Record (t, d); return D ``lead_s`` ahead (d itself without lead or history)."""
@@ -56,7 +67,8 @@ class Lead:
         self._d[self._i] = d
         self._i = (self._i + 1) % HISTORY
         self._n = min(self._n + 1, HISTORY)
-        if self.lead_s <= 0.0 or self._n < 3:
+        self.speed_m_s = 0.0
+        if self._n < 3:
             return d
         # least-squares slope over the samples within LEAD_WINDOW_S of t
         st = sd = stt = std = 0.0
@@ -76,15 +88,73 @@ class Lead:
         slope = (m * std - st * sd) / den
         if slope >= 0.0:  # moving away or still: no lead
             return d
+        self.speed_m_s = -slope
+        if self.lead_s <= 0.0:
+            return d
         return max(d + slope * self.lead_s, d_min)
+
+
+class SpeedEnvelope:
+    """The earliest pose from which each DOF can still follow F the rest of the reach.
+
+    A DOF closes at most at ``v_j`` (the hand's speed); where F_j rises faster than that
+    along the approach (the RH56's thumb bend: ~62 deg/s against F's 80-120 deg/s late in
+    a reach), following F(D) leaves the finger behind until the grasp ends. With the
+    wrist approaching at ``s`` (m/s) and D' between d_min and D reached after (D - D') / s,
+    the envelope is ``E_j(D) = max_{D'} F_j(D') - v_j (D - D') / s`` (closing sense): at
+    least F_j(D), and more where F_j ahead cannot be caught up with. The command is
+    ``F(D) + k (E(D) - F(D))`` (``control.speed_envelope`` = k; 0 = the paper's F(D)).
+    No allocation per call."""
+
+    def __init__(self, speed_rad_s: np.ndarray, close_sign: np.ndarray, k: float,
+                 samples: int = ENVELOPE_SAMPLES) -> None:
+        self.v = np.asarray(speed_rad_s, dtype=np.float64).reshape(6).copy()
+        self.sign = np.asarray(close_sign, dtype=np.float64).reshape(6).copy()
+        self.k = float(k)
+        self.enabled = self.k > 0.0 and bool(np.any(self.v > 0.0))
+        self._x = np.zeros((samples, 5))  # powers of the sample distances
+        self._a = np.zeros((samples, 6))  # F at them
+        self._lag = np.zeros(samples)  # (D - D') / s
+        self._u = np.linspace(1.0, 0.0, samples)  # D' = d_min + u (D - d_min), u = 1 first
+
+    def apply(self, f: Any, d: float, speed_m_s: float, out: np.ndarray) -> np.ndarray:
+        """``out`` holds F(d) of the gesture ``f``; raise it toward the envelope in place."""
+        if not self.enabled or not speed_m_s > 1e-3 or not hasattr(f, "coeffs"):
+            return out
+        lo = f.d_min
+        dd = min(max(d, lo), f.d_max)
+        if dd - lo <= 1e-6:
+            return out
+        x = self._x
+        x[:, 0] = 1.0
+        x[:, 1] = lo + self._u * (dd - lo)
+        np.multiply(self._u, (dd - lo) / speed_m_s, out=self._lag)
+        self._lag[:] = (dd - lo) / speed_m_s - self._lag  # time to reach each D'
+        for p in range(2, 5):
+            np.multiply(x[:, p - 1], x[:, 1], out=x[:, p])
+        np.dot(x, f.coeffs.T, out=self._a)
+        for j in range(6):
+            if self.v[j] <= 0.0:
+                continue
+            sg = self.sign[j]
+            best = sg * out[j]
+            for i in range(1, self._a.shape[0]):
+                e = sg * self._a[i, j] - self.v[j] * self._lag[i]
+                if e > best:
+                    best = e
+            out[j] += self.k * (sg * best - out[j])
+        return out
 
 
 class Preshape:
     """The pre-commit target: the semi-fist blended toward the leading object's F(D)."""
 
     def __init__(self, library: Any, limits: Any, hand_side: str, enabled: bool, c_from: float, c_full: float,
-                 lead_s: float, prior: float = 0.0) -> None:
+                 lead_s: float, prior: float = 0.0, envelope: SpeedEnvelope | None = None) -> None:
         self.prior = float(prior)
+        self.envelope = envelope
+        self._lead_s = float(lead_s)
+        self._speeds: dict[str, Lead] = {}  # per object id: D's history, for its approach speed
         self.library = library
         self.limits = limits
         self.hand_side = hand_side
@@ -132,6 +202,7 @@ class Preshape:
         self.weight = 0.0
         self.leading = None
         self._functions.clear()
+        self._speeds.clear()
 
     def _function(self, obj: Any) -> Any:
         """The entry the commit would take for this object (class and size, as ``_commit``)."""
@@ -146,12 +217,22 @@ class Preshape:
         """``out`` = F of ``obj`` at the wrist's distance (``lead``: that far ahead), in limits."""
         f = self._function(obj)
         d = math.dist((float(wrist[0]), float(wrist[1]), float(wrist[2])), obj.xyz)
+        speed = 0.0
         if lead is not None:
             d = lead.ahead(now, d, f.d_min)
+            speed = lead.speed_m_s
+        elif self.envelope is not None and self.envelope.enabled:
+            hist = self._speeds.get(obj.id)
+            if hist is None:
+                hist = self._speeds[obj.id] = Lead(0.0)
+            hist.ahead(now, d, f.d_min)
+            speed = hist.speed_m_s
         if hasattr(f, "evaluate_into"):
             f.evaluate_into(d, out)
         else:
             out[:] = f.evaluate(d)
+        if self.envelope is not None:
+            self.envelope.apply(f, d, speed, out)
         self.limits.clip_into(out, out)
 
     def into(self, now: float, estimate: Any, objects: dict[str, Any], wrist: np.ndarray, semi_fist: np.ndarray,

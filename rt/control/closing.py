@@ -50,6 +50,11 @@ class TwoStageClosing:
         self._armed = False
 
     @property
+    def armed(self) -> bool:
+        """A target is committed and two-stage closing is on (``boundary`` holds)."""
+        return self._armed
+
+    @property
     def slow_mask(self) -> np.ndarray:
         return self._stage == SLOW
 

@@ -12,7 +12,10 @@ States (``State``)::
                 control.force_threshold_n is locked at its measured angle;
                 D <= d_min(F) + control.grasp_end_margin_m, or the wrist has stopped
                 (D shrank by less than 5 mm in control.grasp_stop_s) with F's DoC at D >=
-                control.grasp_stop_doc -> TIGHTENING
+                control.grasp_stop_doc -> TIGHTENING. With control.handover = no_reversal
+                a DOF whose command at the commit is closed past F(D) holds it until F(D)
+                gets there ("direct": the paper's F(D) at once); control.speed_envelope
+                raises F toward what a DOF of control.dof_speed_deg_s can still follow
     TIGHTENING  per DOF, with the final angles a_f = F(d_min): (a) force >= threshold ->
                 locked at the measured angle; (b) measured angle within
                 control.angle_tolerance_deg of its command without the force -> the command
@@ -79,7 +82,7 @@ from typing import Any
 import numpy as np
 
 from firmware_bridge.registers import FINGERS
-from rt.control.anticipation import Lead, Preshape
+from rt.control.anticipation import Lead, Preshape, SpeedEnvelope
 from rt.control.closing import TwoStageClosing
 from rt.control.feedback import Command, ControlEvent, Feedback, as_feedback
 from rt.control.grip import GripPlan
@@ -147,9 +150,15 @@ class GraspController:
         # the FORCE_SET to write at start (before any target: the default grip target's)
         self.force_limits_raw = self.grip.force_set_raw.copy() if self._force_set_dynamic else None
         # anticipation (rt.control.anticipation): pre-shaping before the commit, F(D) ahead by lead_s
+        # the speed each DOF closes at (control.dof_speed_deg_s at SPEED_SET 1000, scaled to hand.speed)
+        v = deg_vec(c.dof_speed_deg_s) * (min(max(int(hand_speed), 0), 1000) / 1000.0)
+        self.envelope = SpeedEnvelope(v, self.limits.close_sign, float(c.speed_envelope))
         self.preshape = Preshape(library, self.limits, hand_side, bool(c.preshape), float(c.preshape_from),
-                                 float(c.preshape_full), float(c.lead_s), float(c.preshape_prior))
+                                 float(c.preshape_full), float(c.lead_s), float(c.preshape_prior), self.envelope)
         self.lead = Lead(float(c.lead_s))
+        self.no_reversal = str(c.handover) == "no_reversal"
+        self._hold = np.zeros(6)  # handover: per DOF, the angle held until F(D) reaches it
+        self._holding = np.zeros(6, dtype=bool)
         # preallocated buffers
         self._cmd = np.zeros(6)
         self._target = np.zeros(6)
@@ -194,6 +203,7 @@ class GraspController:
         self.closing.reset()
         self.preshape.reset()
         self.lead.reset()
+        self._holding[:] = False
 
     def update_objects(self, objects: Sequence[SceneObject], now: float | None = None) -> None:
         """New object positions from the detector (the committed target keeps its id).
@@ -390,8 +400,26 @@ class GraspController:
         self._d_ref = math.inf
         self._d_ref_t = now
         self.closing.arm(self.limits.clip_into(self.function.evaluate(self.function.d_min), self._final))
+        self._arm_handover()
         self._enter(events, now, State.GRASPING, target=committed, class_name=obj.class_name,
                     entry=res.entry.class_name, grip_target_n=round(self.grip.target_n, 3))
+
+    def _arm_handover(self) -> None:
+        """control.handover = no_reversal: each DOF whose command is already closed past
+        F(D) at the commit holds it (at most up to the two-stage boundary, or F's final
+        angle) until F(D) gets there; the others, and the paper's "direct", follow F(D)."""
+        self._holding[:] = False
+        if not (self.no_reversal and self._have_cmd and self._have_wrist):
+            return
+        obj, f = self.target_obj, self.function
+        d = math.dist((float(self._wrist[0]), float(self._wrist[1]), float(self._wrist[2])), obj.xyz)
+        now_f = self.limits.clip_into(f.evaluate(d), np.empty(6))
+        sign = self.limits.close_sign
+        stop = self.closing.boundary if self.closing.armed else self._final
+        for j in range(6):
+            if sign[j] * (self._cmd[j] - now_f[j]) > 0.0:
+                self._hold[j] = self._cmd[j] if sign[j] * (self._cmd[j] - stop[j]) <= 0.0 else stop[j]
+                self._holding[j] = sign[j] * (self._hold[j] - now_f[j]) > 0.0
 
     def _lock(self, events: list[ControlEvent], now: float, j: int, fb: Feedback) -> None:
         """DOF j has reached its force target. per_dof (the paper's): the command goes to the
@@ -437,7 +465,16 @@ class GraspController:
             f.evaluate_into(d_cmd, self._target)
         else:
             self._target[:] = f.evaluate(d_cmd)
+        self.envelope.apply(f, d_cmd, self.lead.speed_m_s, self._target)
         self.limits.clip_into(self._target, self._target)
+        if self._holding.any():
+            sign = self.limits.close_sign
+            for j in range(6):
+                if self._holding[j]:
+                    if sign[j] * (self._target[j] - self._hold[j]) >= 0.0:
+                        self._holding[j] = False  # F(D) got there: it leads from now on
+                    else:
+                        self._target[j] = self._hold[j]
         if fb is not None:
             for j in range(6):
                 if self._dof_state[j] == FREE and self._reached(j, fb):
