@@ -6,6 +6,8 @@
   (SS_tot around the mean of the *observed* angles). When SS_tot == 0 (a constant
   observed angle), R2 is 1.0 for a perfect prediction and 0.0 otherwise (as in
   scikit-learn), so it is always finite.
+  ``r2_eq10`` keeps the paper's denominator, reported beside it (``r2_eq10`` of a trial)
+  for a like-for-like comparison with the paper's figures.
 * RMSE (eq. 11): the paper's sum lacks the square; here
   ``RMSE_j = sqrt(mean_k (a_jk - F_j(D_k))^2)``.
 * Averages (eq. 12, 13): the plain mean over the six DOFs.
@@ -39,6 +41,32 @@ def r2_score(observed: np.ndarray | Sequence[float], predicted: np.ndarray | Seq
     if ss_tot <= 1e-20 * max(1.0, float(np.sum(y * y))):
         return 1.0 if ss_res <= 1e-20 * max(1.0, float(np.sum(y * y))) else 0.0
     return 1.0 - ss_res / ss_tot
+
+
+def r2_eq10(observed: np.ndarray | Sequence[float], predicted: np.ndarray | Sequence[float]) -> float:
+    """R^2 as the paper's eq. 10 writes it: SS_res over the spread of ``predicted`` (F(D))
+    around its own mean, not of the observed angles. For comparison with the paper's
+    figures only; ``r2_score`` is the standard one. A constant F: 1 for a perfect match, 0
+    otherwise (as ``r2_score``)."""
+    y = np.asarray(observed, dtype=np.float64)
+    f = np.asarray(predicted, dtype=np.float64)
+    if y.shape != f.shape or y.ndim != 1 or y.size == 0:
+        raise ValueError(f"r2_eq10: need two equal-length 1-D series, got {y.shape} and {f.shape}")
+    ss_res = float(np.sum((y - f) ** 2))
+    ss_f = float(np.sum((f - f.mean()) ** 2))
+    scale = 1e-20 * max(1.0, float(np.sum(f * f)))
+    if ss_f <= scale:
+        return 1.0 if ss_res <= scale else 0.0
+    return 1.0 - ss_res / ss_f
+
+
+def r2_eq10_mean(observed: np.ndarray, predicted: np.ndarray) -> float:
+    """Eq. 12's mean over the DOFs of ``r2_eq10`` (``observed``, ``predicted``: [n, J])."""
+    y = np.asarray(observed, dtype=np.float64)
+    f = np.asarray(predicted, dtype=np.float64)
+    if y.ndim != 2 or y.shape != f.shape:
+        raise ValueError(f"r2_eq10_mean: need two equal [n, J] arrays, got {y.shape} and {f.shape}")
+    return float(np.mean([r2_eq10(y[:, j], f[:, j]) for j in range(y.shape[1])]))
 
 
 def rmse(observed: np.ndarray | Sequence[float], predicted: np.ndarray | Sequence[float]) -> float:

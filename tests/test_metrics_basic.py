@@ -13,6 +13,8 @@ from rt.metrics import (
     grasp_success_rate,
     intent_accuracy,
     mean_std,
+    r2_eq10,
+    r2_eq10_mean,
     r2_score,
     rmse,
 )
@@ -23,6 +25,21 @@ def test_r2_standard_definition_by_hand():
     assert r2_score([1, 2, 3, 4], [1, 2, 3, 5]) == pytest.approx(0.8)
     # the paper's eq. 10 (spread of F around its own mean, 8.75) would give 1 - 1/8.75
     assert r2_score([1, 2, 3, 4], [1, 2, 3, 5]) != pytest.approx(1 - 1 / 8.75)
+
+
+def test_r2_eq10_keeps_the_papers_denominator_beside_the_standard_one():
+    # the same series as above: SS_res = 1 over the spread of F (mean 2.75: 8.75)
+    assert r2_eq10([1, 2, 3, 4], [1, 2, 3, 5]) == pytest.approx(1 - 1 / 8.75)
+    # a hand that stops short of F: the observed spread shrinks, the standard R² drops more
+    f = np.linspace(0.0, 1.0, 11)
+    y = np.minimum(f, 0.7)
+    assert r2_eq10(y, f) > r2_score(y, f)
+    assert r2_eq10([1, 2, 3], [2, 2, 2]) == 0.0 and r2_eq10([2, 2, 2], [2, 2, 2]) == 1.0  # constant F
+    two = np.stack([[1, 2, 3, 4], [0, 1, 2, 3]], axis=1).astype(float)
+    pred = np.stack([[1, 2, 3, 5], [0, 1, 2, 3]], axis=1).astype(float)
+    assert r2_eq10_mean(two, pred) == pytest.approx((1 - 1 / 8.75 + 1.0) / 2)
+    with pytest.raises(ValueError):
+        r2_eq10([1, 2], [1, 2, 3])
 
 
 def test_r2_edge_cases():

@@ -47,3 +47,19 @@ def test_no_window_at_all_gives_null():
     obs, tgt, _ = _trial()
     r2, e_deg, r2_j, e_j = _metric_per_dof(obs, tgt, np.zeros(obs.shape, dtype=bool))
     assert r2 is None and e_deg is None and r2_j == [None] * 6 and e_j == [None] * 6
+
+
+def test_score_trial_reports_the_papers_eq10_beside_the_standard_r2():
+    from rt.metrics import r2_eq10
+    from rt.session.trial import Trace, TrialRecord, TrialTrace, score_trial
+
+    obs, tgt, locked = _trial()
+    t = Trace(64)
+    n = obs.shape[0]
+    t.n = n
+    t.actual[:n], t.target[:n], t.locked[:n] = obs, tgt, locked
+    t.d_m[:n] = np.linspace(0.4, 0.05, n)
+    tr = TrialRecord(index=0)
+    score_trial(tr, t, TrialTrace("trial 1"))
+    assert tr.r2_eq10 == pytest.approx(np.mean([r2_eq10(obs[:, j], tgt[:, j]) for j in range(6)]), abs=1e-4)
+    assert tr.r2_eq10 > tr.r2  # the stopped thumb: F's spread is the larger denominator

@@ -164,22 +164,23 @@ def write_markdown(doc: dict[str, Any], path: Path) -> Path:
         lines.append(f"| {METHOD_LABELS[m]}, paper | " + " | ".join("-" for _ in SPACINGS)
                      + f" | {_pct(pi[m]['mean']['accuracy'])} | - |")
     lines += ["", "## Grasps", "",
-              "| controller | layout | trials | success | R² median | R² mean | RMSE (deg) | duration (s) | "
-              "after the wrist stopped (s) |",
-              "|---|---|---|---|---|---|---|---|---|"]
+              "| controller | layout | trials | success | R² median | R² mean | R² eq. 10 mean | RMSE (deg) | "
+              "duration (s) | after the wrist stopped (s) |",
+              "|---|---|---|---|---|---|---|---|---|---|"]
     for ctrl, per in doc["grasp"].items():
         for layout, g in per.items():
             dur = "-" if g["duration_s_mean"] is None else f"{g['duration_s_mean']:.2f} ± {_num(g['duration_s_std'], '{:.2f}')}"
             lines.append(f"| {ctrl} | {layout} | {g['trials']} | {_pct(g['success_rate'])} | {_num(g['r2_median'])} | "
-                         f"{_num(g['r2_mean'])} | {_num(g['rmse_deg_mean'], '{:.2f}')} | {dur} | "
+                         f"{_num(g['r2_mean'])} | {_num(g.get('r2_eq10_mean'))} | {_num(g['rmse_deg_mean'], '{:.2f}')} | {dur} | "
                          f"{_num(g['after_reach_s_mean'], '{:.2f}')} |")
     pg = doc["paper"]["grasp"]
     s1 = pg["sggm"]["single"]
-    lines.append(f"| SG-GM, paper | single | - | {_pct(s1['success_rate'])} | - | {s1['r2_mean']} | "
+    # the paper's R² is its eq. 10 (the spread of F as the denominator): that column
+    lines.append(f"| SG-GM, paper | single | - | {_pct(s1['success_rate'])} | - | - | {s1['r2_mean']} | "
                  f"{s1['rmse_deg_mean']} | {s1['duration_s_mean']} ± {s1['duration_s_std']} | - |")
-    lines.append(f"| SG-GM, paper | multi | - | {_pct(pg['sggm']['multi']['success_rate'])} | - | - | - | - | - |")
+    lines.append(f"| SG-GM, paper | multi | - | {_pct(pg['sggm']['multi']['success_rate'])} | - | - | - | - | - | - |")
     sm = pg["static-mc"]["single"]
-    lines.append(f"| Static-MC, paper | single | - | - | - | {sm['r2_mean']} | {sm['rmse_deg_mean']} | "
+    lines.append(f"| Static-MC, paper | single | - | - | - | - | {sm['r2_mean']} | {sm['rmse_deg_mean']} | "
                  f"{sm['duration_s_mean']} | - |")
     lines += ["", "Notes:", ""] + [f"- {n}" for n in doc["notes"]] + [""]
     path.write_text("\n".join(lines), encoding="utf-8")

@@ -145,6 +145,7 @@ def _mean(xs: list[float]) -> float | None:
 def grasp_summary(trials: list[dict[str, Any]]) -> dict[str, Any]:
     ok = [t for t in trials if t["outcome"] == "grasp_done"]
     r2 = [t["r2"] for t in trials if t["r2"] is not None]
+    r2p = [t["r2_eq10"] for t in trials if t.get("r2_eq10") is not None]
     rmse = [t["rmse_deg"] for t in trials if t["rmse_deg"] is not None]
     dur = [t["duration_s"] for t in ok if t["duration_s"] is not None]
     after = [t["grasp_after_reach_s"] for t in ok if t.get("grasp_after_reach_s") is not None]
@@ -153,6 +154,8 @@ def grasp_summary(trials: list[dict[str, Any]]) -> dict[str, Any]:
         "success_rate": None if not trials else round(sum(bool(t["success"]) for t in trials) / len(trials), 4),
         "r2_median": None if not r2 else round(float(statistics.median(r2)), 4),
         "r2_mean": _mean(r2),
+        "r2_eq10_median": None if not r2p else round(float(statistics.median(r2p)), 4),
+        "r2_eq10_mean": _mean(r2p),
         "rmse_deg_mean": _mean(rmse),
         "duration_s_mean": _mean(dur),
         "duration_s_std": None if len(dur) < 2 else round(float(statistics.stdev(dur)), 4),

@@ -50,6 +50,8 @@ class TrialRecord:
     r2_to_contact: float | None = None
     rmse_deg_to_contact: float | None = None
     r2_per_dof_to_contact: list[float | None] | None = None
+    # R² with the paper's eq. 10 denominator (the spread of F, not of the observed angles)
+    r2_eq10: float | None = None
     decision_doc: float | None = None
     decision_time_s: float | None = None
     # how long the grasp went on after the (simulated) wrist had stopped: HOLD - reach end (SIL)
@@ -266,7 +268,7 @@ def metric_per_dof(obs: np.ndarray, tgt: np.ndarray, window: np.ndarray,
 def score_trial(tr: TrialRecord, t: Trace, trace: TrialTrace) -> None:
     """R², RMSE (overall, per DOF, per DOF up to contact) of the read-back angles against
     F(D) over the trial's GRASPING frames, into ``tr``; the angle plot's rows into ``trace``."""
-    from rt.metrics import anthropomorphism
+    from rt.metrics import anthropomorphism, r2_eq10_mean
 
     n = t.n
     rows = np.flatnonzero(np.isfinite(t.d_m[:n]) & np.all(np.isfinite(t.actual[:n]), axis=1))
@@ -282,6 +284,7 @@ def score_trial(tr: TrialRecord, t: Trace, trace: TrialTrace) -> None:
     tr.rmse_deg = round(math.degrees(a.rmse), 4)
     tr.r2_per_dof = [round(float(x), 4) for x in a.r2_per_dof]
     tr.rmse_deg_per_dof = [round(math.degrees(float(x)), 4) for x in a.rmse_per_dof]
+    tr.r2_eq10 = round(r2_eq10_mean(obs, tgt), 4)
     # beside it: each DOF only up to where contact stopped that finger (from there the
     # object, not F(D), sets its angle), which one early-stopped DOF cannot swamp
     tr.r2_to_contact, tr.rmse_deg_to_contact, tr.r2_per_dof_to_contact, _ = metric_per_dof(obs, tgt, ~t.locked[rows])
