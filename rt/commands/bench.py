@@ -19,12 +19,14 @@ worker processes, and writes into DIR (docs/bench.md has the protocol and every 
                 intent: {method: {"0.30"|"0.25"|"0.20"|"0.15"|"mean": {trials, accuracy, decision_doc_mean,
                          decided}}} for mtr-gie, head-vmc, hand-vmc and the default,
                 grasp: {sggm|static-mc: {single|multi: {trials, success_rate, r2_median, r2_mean,
-                        rmse_deg_mean, duration_s_mean, duration_s_std, after_reach_s_mean,
+                        r2_eq10_median, r2_eq10_mean (R² as the paper's eq. 10 writes it), rmse_deg_mean,
+                        duration_s_mean, duration_s_std, after_reach_s_mean,
                         after_reach_s_median}}} (sggm multi also success_rate_by_spacing),
                 paper: the paper's figures in the same shape, trials_per_condition, jobs, seed, config,
                 clock, wall_s, sim_s, realtime_factor (simulated s per wall s, all jobs),
                 realtime_factor_per_job, host, notes, figures}
   bench.md     the tables, ours beside the paper's, each number with its trial count
+  trials.json  every trial as report.json has it, with its condition and unit
   *.png        intent_accuracy.png, grasp.png, angles_per_object.png
 
 The same seed gives the same bench.json (wall times aside), whatever --jobs is. Every figure
