@@ -153,7 +153,6 @@ class Preshape:
                  lead_s: float, prior: float = 0.0, envelope: SpeedEnvelope | None = None) -> None:
         self.prior = float(prior)
         self.envelope = envelope
-        self._lead_s = float(lead_s)
         self._speeds: dict[str, Lead] = {}  # per object id: D's history, for its approach speed
         self.library = library
         self.limits = limits

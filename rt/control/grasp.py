@@ -159,6 +159,7 @@ class GraspController:
         self.no_reversal = str(c.handover) == "no_reversal"
         self._hold = np.zeros(6)  # handover: per DOF, the angle held until F(D) reaches it
         self._holding = np.zeros(6, dtype=bool)
+        self._f_now = np.zeros(6)  # handover: F(D) at the commit
         # preallocated buffers
         self._cmd = np.zeros(6)
         self._target = np.zeros(6)
@@ -413,7 +414,11 @@ class GraspController:
             return
         obj, f = self.target_obj, self.function
         d = math.dist((float(self._wrist[0]), float(self._wrist[1]), float(self._wrist[2])), obj.xyz)
-        now_f = self.limits.clip_into(f.evaluate(d), np.empty(6))
+        if hasattr(f, "evaluate_into"):
+            f.evaluate_into(d, self._f_now)
+        else:
+            self._f_now[:] = f.evaluate(d)
+        now_f = self.limits.clip_into(self._f_now, self._f_now)
         sign = self.limits.close_sign
         stop = self.closing.boundary if self.closing.armed else self._final
         for j in range(6):
