@@ -27,20 +27,29 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def r2_score(observed: np.ndarray | Sequence[float], predicted: np.ndarray | Sequence[float]) -> float:
-    """Standard coefficient of determination of ``predicted`` against ``observed``."""
+def _r2(name: str, observed: np.ndarray | Sequence[float], predicted: np.ndarray | Sequence[float],
+        spread_of_observed: bool) -> float:
+    """1 - SS_res / SS_tot, SS_tot the spread of the observed series (standard) or of the
+    predicted one (the paper's eq. 10) around its own mean."""
     y = np.asarray(observed, dtype=np.float64)
     f = np.asarray(predicted, dtype=np.float64)
     if y.shape != f.shape or y.ndim != 1 or y.size == 0:
-        raise ValueError(f"r2_score: need two equal-length 1-D series, got {y.shape} and {f.shape}")
+        raise ValueError(f"{name}: need two equal-length 1-D series, got {y.shape} and {f.shape}")
+    ref = y if spread_of_observed else f
     ss_res = float(np.sum((y - f) ** 2))
-    ss_tot = float(np.sum((y - y.mean()) ** 2))
-    # A constant observed series: its mean is not exact in floating point, so ss_tot is
-    # round-off (~1e-32 * sum(y^2)), not spread. R^2 is undefined there; report 1 for a
-    # perfect prediction and 0 otherwise instead of a ~-1e30 artefact.
-    if ss_tot <= 1e-20 * max(1.0, float(np.sum(y * y))):
-        return 1.0 if ss_res <= 1e-20 * max(1.0, float(np.sum(y * y))) else 0.0
+    ss_tot = float(np.sum((ref - ref.mean()) ** 2))
+    # A constant series: its mean is not exact in floating point, so ss_tot is round-off
+    # (~1e-32 * sum(ref^2)), not spread. R^2 is undefined there; report 1 for a perfect
+    # prediction and 0 otherwise instead of a ~-1e30 artefact.
+    scale = 1e-20 * max(1.0, float(np.sum(ref * ref)))
+    if ss_tot <= scale:
+        return 1.0 if ss_res <= scale else 0.0
     return 1.0 - ss_res / ss_tot
+
+
+def r2_score(observed: np.ndarray | Sequence[float], predicted: np.ndarray | Sequence[float]) -> float:
+    """Standard coefficient of determination of ``predicted`` against ``observed``."""
+    return _r2("r2_score", observed, predicted, spread_of_observed=True)
 
 
 def r2_eq10(observed: np.ndarray | Sequence[float], predicted: np.ndarray | Sequence[float]) -> float:
@@ -48,16 +57,7 @@ def r2_eq10(observed: np.ndarray | Sequence[float], predicted: np.ndarray | Sequ
     around its own mean, not of the observed angles. For comparison with the paper's
     figures only; ``r2_score`` is the standard one. A constant F: 1 for a perfect match, 0
     otherwise (as ``r2_score``)."""
-    y = np.asarray(observed, dtype=np.float64)
-    f = np.asarray(predicted, dtype=np.float64)
-    if y.shape != f.shape or y.ndim != 1 or y.size == 0:
-        raise ValueError(f"r2_eq10: need two equal-length 1-D series, got {y.shape} and {f.shape}")
-    ss_res = float(np.sum((y - f) ** 2))
-    ss_f = float(np.sum((f - f.mean()) ** 2))
-    scale = 1e-20 * max(1.0, float(np.sum(f * f)))
-    if ss_f <= scale:
-        return 1.0 if ss_res <= scale else 0.0
-    return 1.0 - ss_res / ss_f
+    return _r2("r2_eq10", observed, predicted, spread_of_observed=False)
 
 
 def r2_eq10_mean(observed: np.ndarray, predicted: np.ndarray) -> float:

@@ -119,7 +119,7 @@ class SpeedEnvelope:
 
     def apply(self, f: Any, d: float, speed_m_s: float, out: np.ndarray) -> np.ndarray:
         """``out`` holds F(d) of the gesture ``f``; raise it toward the envelope in place."""
-        if not self.enabled or not speed_m_s > 1e-3 or not hasattr(f, "coeffs"):
+        if not self.enabled or not speed_m_s > 1e-3:
             return out
         lo = f.d_min
         dd = min(max(d, lo), f.d_max)
@@ -226,10 +226,7 @@ class Preshape:
                 hist = self._speeds[obj.id] = Lead(0.0)
             hist.ahead(now, d, f.d_min)
             speed = hist.speed_m_s
-        if hasattr(f, "evaluate_into"):
-            f.evaluate_into(d, out)
-        else:
-            out[:] = f.evaluate(d)
+        f.evaluate_into(d, out)
         if self.envelope is not None:
             self.envelope.apply(f, d, speed, out)
         self.limits.clip_into(out, out)

@@ -414,11 +414,7 @@ class GraspController:
             return
         obj, f = self.target_obj, self.function
         d = math.dist((float(self._wrist[0]), float(self._wrist[1]), float(self._wrist[2])), obj.xyz)
-        if hasattr(f, "evaluate_into"):
-            f.evaluate_into(d, self._f_now)
-        else:
-            self._f_now[:] = f.evaluate(d)
-        now_f = self.limits.clip_into(self._f_now, self._f_now)
+        now_f = self.limits.clip_into(f.evaluate_into(d, self._f_now), self._f_now)
         sign = self.limits.close_sign
         stop = self.closing.boundary if self.closing.armed else self._final
         for j in range(6):
@@ -466,10 +462,7 @@ class GraspController:
         d = math.sqrt((w[0] - obj.xyz[0]) ** 2 + (w[1] - obj.xyz[1]) ** 2 + (w[2] - obj.xyz[2]) ** 2)
         self.d_m = d
         d_cmd = self.lead.ahead(now, d, f.d_min)  # where the wrist will be when the fingers get there
-        if hasattr(f, "evaluate_into"):
-            f.evaluate_into(d_cmd, self._target)
-        else:
-            self._target[:] = f.evaluate(d_cmd)
+        f.evaluate_into(d_cmd, self._target)
         self.envelope.apply(f, d_cmd, self.lead.speed_m_s, self._target)
         self.limits.clip_into(self._target, self._target)
         if self._holding.any():

@@ -426,8 +426,7 @@ class Pipeline:
     def _st_intent(self, ctx: Any) -> None:
         if self.have_frame and self.wrist_ok and self.trials.phase == "reach":
             # one sample a frame; after a restart on a grown table, the path again in chunks
-            est = self.wrist_path.step(self.frame_time_s(), self.wrist)
-            self.est = est if est is not None or not self.wrist_path.catching_up else None
+            self.est = self.wrist_path.step(self.frame_time_s(), self.wrist)
 
     def replays(self) -> bool:
         """Whether a table that grows restarts the estimator with a replay of the wrist path
@@ -549,10 +548,7 @@ class Pipeline:
         if self.cmd_state == "GRASPING" and c.function is not None and c.d_m is not None:
             tr.d_m[i] = c.d_m
             row = tr.target[i]
-            if hasattr(c.function, "evaluate_into"):  # no allocation per frame
-                c.function.evaluate_into(c.d_m, row)
-            else:
-                row[:] = c.function.evaluate(c.d_m)
+            c.function.evaluate_into(c.d_m, row)  # no allocation per frame
             c.limits.clip_into(row, row)
             c.locked_into(tr.locked[i])
         tr.n += 1

@@ -24,13 +24,18 @@ import numpy as np
 REPLAY_CHUNK = 32  # samples fed per frame while a replay catches up
 
 
+def _restart(estimator: Any, objects: Sequence[Any]) -> None:
+    """Reset ``estimator`` on the grown table."""
+    estimator.reset(list(objects))
+    if hasattr(estimator, "objects_confirmed"):
+        estimator.objects_confirmed = True  # found by a later run: the table has been seen again
+
+
 def replay(estimator: Any, objects: Sequence[Any], history: np.ndarray) -> Any:
     """Restart ``estimator`` on ``objects`` and feed it ``history`` ([n, 4]: t, x, y, z) at
     once: what it would estimate now had it known the whole table from the start. Returns
     the last estimate (None without samples)."""
-    estimator.reset(list(objects))
-    if hasattr(estimator, "objects_confirmed"):
-        estimator.objects_confirmed = True  # found by a later run: the table has been seen again
+    _restart(estimator, objects)
     est = None
     for row in history:
         est = estimator.update(float(row[0]), row[1:4])
@@ -68,9 +73,7 @@ class WristPath:
         frames; False (nothing done) when there is no path or the array has filled up."""
         if self.n == 0 or self.full:
             return False
-        self.estimator.reset(list(objects))
-        if hasattr(self.estimator, "objects_confirmed"):
-            self.estimator.objects_confirmed = True
+        _restart(self.estimator, objects)
         self.fed = 0
         self.replays += 1
         return True
