@@ -141,6 +141,22 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "detector_zoom_margin": Key(NUM, 0.5, "the zoomed windows cover the union of the boxes seen in the last 2 s, "
                                     "grown by this fraction of the window's size on each side (a missed neighbour "
                                     "lies beside a found object, a table spacing away)", _range(0.0, 4.0)),
+        "depth_proposals": Key(bool, True, "also look for objects in the depth alone (rt.perception.depth_proposals): "
+                               "what stands on the table plane away from the wrist and from the detector's boxes "
+                               "is reported as class 'object' (the library maps it by size, a later detection names "
+                               "it); false = detections only (the paper's)"),
+        "proposal_every": Key(int, 4, "depth proposals run on every this many-th detector run", _range(1, 1000)),
+        "proposal_step": Key(int, 8, "depth proposals read every this many-th pixel of the depth (px)", _range(2, 32)),
+        "proposal_min_height_m": Key(NUM, 0.02, "depth proposals: least height above the table plane of an object's "
+                                     "cell (m; above the D455's noise at arm's length)", _range(0.005, 0.2)),
+        "proposal_max_height_m": Key(NUM, 0.35, "depth proposals: cells higher above the plane are not objects (m)",
+                                     _range(0.05, 2.0)),
+        "proposal_max_footprint_m": Key(NUM, 0.25, "depth proposals: a component longer than this across the plane "
+                                        "is not an object (the arm, a wall) (m)", _range(0.02, 2.0)),
+        "proposal_hand_clear_m": Key(NUM, 0.10, "depth proposals: a component with a point this close to the wrist is "
+                                     "the hand (m)", _range(0.0, 1.0)),
+        "proposal_score": Key(NUM, 0.15, "the score a depth proposal is reported with (a detection of the same object "
+                              "outweighs it: rt.session.trial.ObjectIds)", _range(0.0, 1.0)),
         "detector_tracker": Key(bool, True, "feed a box tracker (rt.perception.box_tracker) with every detector result; "
                                 "in the camera frame (no head compensation) the loop uses its predictions between "
                                 "detector results"),
@@ -486,6 +502,7 @@ def load_config(path: str | Path | None = None, overrides: dict[str, dict[str, A
 #: --paper``): MTR-GIE, the semi-fist until the commit, F(D) of the current D from the
 #: commit on, one-speed closing, every DOF locked at the force threshold.
 PAPER_OVERRIDES: dict[str, dict[str, Any]] = {
+    "models": {"detector_zoom": 1.0, "depth_proposals": False},
     "intent": {"method": "mtr-gie"},
     "control": {"preshape": False, "preshape_prior": 0.0, "lead_s": 0.0, "handover": "direct", "two_stage_closing": False, "grip_mode": "per_dof"},
 }

@@ -172,18 +172,26 @@ def test_each_sim_key_changes_the_sil_rig(key, value, observe, changed):
 
 def test_a_sim_config_changes_the_session_that_run_builds(tmp_path):
     """``prosthand run --sim`` builds its world and detector stage from [sim]: one object on
-    the table, and a detector stage that misses everything, give a trial without objects."""
-    cfg = tmp_path / "sim.toml"
-    cfg.write_text('[sim]\nlayout = "single"\ndetector_miss_p = 1.0\nseed = 2\n')
-    out = tmp_path / "rep"
-    code = main(["run", "--sim", "--fast", "--trials", "1", "--config", str(cfg), "--report", str(out),
-                 "--no-plots", "--no-progress"])
-    assert code == 0
-    r = json.loads((out / "report.json").read_text())
+    the table, and a detector stage that misses everything, give a trial without objects
+    when only the detector looks ([models] depth_proposals = false); the depth proposals
+    find the object and the trial grasps it."""
+    reports = {}
+    for proposals in (False, True):
+        cfg = tmp_path / f"sim{proposals}.toml"
+        cfg.write_text('[sim]\nlayout = "single"\ndetector_miss_p = 1.0\nseed = 2\n'
+                       f'[models]\ndepth_proposals = {str(proposals).lower()}\n')
+        out = tmp_path / f"rep{proposals}"
+        code = main(["run", "--sim", "--fast", "--trials", "1", "--config", str(cfg), "--report", str(out),
+                     "--no-plots", "--no-progress"])
+        assert code == 0
+        reports[proposals] = json.loads((out / "report.json").read_text())
+    r = reports[False]
     t = r["trials"][0]
     assert r["seed"] == 2
     assert t["layout"] == "single" and len(t["objects"]) == 1
     assert t["outcome"] == "no_objects" and r["detector"]["runs"] > 0
+    t = reports[True]["trials"][0]
+    assert t["outcome"] == "grasp_done" and t["success"] and t["intent_correct"], t
 
 
 # ---------------------------------------------------------------------------- the pipeline

@@ -128,12 +128,14 @@ def test_what_the_controller_saw_and_decided(session):
     assert sum(len(e.lines[0].points) for _, u in m["/scene/wrist_path"] for e in u.entities) > 50
     intent = [d for _, d in m["/intent"]]
     committed = {d["committed_class"] for d in intent if d["committed"]}
-    assert committed == {t["decided"] for t in report["trials"] if t["decided"]}
+    decided = {t["decided"] for t in report["trials"] if t["decided"]}
+    # a depth proposal ("object") may be committed and named by a later detection
+    assert committed - {"object"} <= decided and (decided <= committed or "object" in committed)
     assert any(d["valid_line"] and len(d["line_dir"]) == 3 for d in intent)
     assert {"running", "committed_t_s", "scores", "reason"} <= set(intent[0])
     # the library entry and D; commanded and read-back angles, forces, controller state
     lib = [d for _, d in m["/library"]]
-    assert len(lib) >= 3 and {d["entry_class"] for d in lib} >= committed
+    assert len(lib) >= 3 and {d["target_id"] for d in lib} >= {d["committed"] for d in intent if d["committed"]}
     ctrl = [d for _, d in m["/control"]]
     states = Counter(d["state"] for d in ctrl)
     assert {"INTENT", "GRASPING"} <= set(states)

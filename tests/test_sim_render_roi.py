@@ -206,3 +206,36 @@ def test_a_stale_frame_is_counted_not_completed() -> None:
     assert np.array_equal(old.depth, before)  # nothing written into it
     with pytest.raises(ValueError, match="render_mode"):
         w.render_mode = "half"
+
+
+def test_the_depth_grid_is_the_full_renders_grid_but_for_edge_drops() -> None:
+    """``render_grid`` (the depth proposals' coarse grid): a coarse renderer casts the
+    image's grid pixels, the same in both render modes; a grid pixel differs from the full
+    render's own pixel only where the depth-step drop rule (read on the grid's
+    neighbours) drops one of the two."""
+    full, roi = SimWorld(seed=3, layout="multi"), SimWorld(seed=3, layout="multi")
+    roi.render_mode = "roi"
+    total = differ = 0
+    for i in range(2):
+        spec = full.new_trial(i, 0.0)
+        roi.new_trial(i, 0.0)
+        for k in range(0, int(spec.end_s * 30), 9):
+            t = k / 30.0
+            cf, zf = full.render(t, k)
+            cr, zr = roi.render(t, k)
+            pixels = zf[::8, ::8].copy()
+            a = full.render_grid(Frame(k, t, cf.copy(), zf.copy(), full.intrinsics), 8).copy()
+            b = roi.render_grid(Frame(k, t, cr.copy(), zr.copy(), roi.intrinsics), 8)
+            assert a.shape == b.shape == (60, 80) and np.array_equal(a, b)
+            d = a != pixels
+            assert np.all((a[d] == 0) | (pixels[d] == 0))  # a drop, never another depth
+            total, differ = total + a.size, differ + int(np.count_nonzero(d))
+    assert total > 50_000 and differ < 0.03 * total
+    assert roi.render_counts["grid_pixels"] == total
+    old_roi = Frame(0, 0.0, cr.copy(), zr.copy(), roi.intrinsics)
+    old_full = Frame(0, 0.0, cf.copy(), zf.copy(), full.intrinsics)
+    roi.render(99 / 30.0, 99)
+    full.render(99 / 30.0, 99)
+    n = roi.render_counts["stale_depth_reads"]
+    assert roi.render_grid(old_roi, 8) is None and roi.render_counts["stale_depth_reads"] == n + 1
+    assert np.array_equal(full.render_grid(old_full, 8), old_full.depth[::8, ::8])  # an older frame: its own depth

@@ -21,6 +21,14 @@ zoomed window of the frame where the objects are: the detector is called with
 ``window=(x1, y1, x2, y2)`` (``Detector.detect(bgr, window)``, or the callable's
 ``fn(frame, window)``), detections cut by the window's inner edges are dropped, and every
 run's boxes tell the schedule where the objects are. ``new_scene()`` forgets them.
+
+With a ``DepthProposer`` (``proposals=``, ``rt.perception.depth_proposals``) every
+``proposal_every``-th run also looks for objects in the depth alone: on a coarse grid of
+the frame's depth (``grid_depth(frame, step)``, default ``frame.depth[::step, ::step]``;
+the SIL renders it), away from the wrist (``wrist()``: camera frame, or None) and from
+this run's detection boxes. Each proposal is estimated like a detection box (the SIL
+renders its depth first: ``box_depth(frame, boxes)``) and reported under the class
+``"object"`` with the score ``proposal_score``. Proposals do not feed the box tracker.
 """
 
 from __future__ import annotations
@@ -31,6 +39,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from rt.perception.box_tracker import BoxTracker
+from rt.perception.depth_proposals import PROPOSAL_CLASS, DepthProposer, Proposal
 from rt.perception.detector import Detector
 from rt.perception.detector_zoom import Window, ZoomSchedule, inside_window
 from rt.perception.objects import ObjectEstimator
@@ -55,6 +64,12 @@ class DetectorPath:
         tracker: BoxTracker | None = None,
         time_of: Callable[[Any], float] | None = None,
         zoom: ZoomSchedule | None = None,
+        proposals: DepthProposer | None = None,
+        proposal_every: int = 4,
+        proposal_score: float = 0.15,
+        grid_depth: Callable[[Any, int], np.ndarray | None] | None = None,
+        box_depth: Callable[[Any, list[tuple[float, float, float, float]]], Any] | None = None,
+        wrist: Callable[[], np.ndarray | None] | None = None,
     ) -> None:
         self.detector = detector
         if isinstance(detector, Detector) or hasattr(detector, "detect"):
@@ -80,6 +95,15 @@ class DetectorPath:
         self.cut_detections = 0  # dropped: cut by a zoomed window's inner edge
         m = tracker.max_tracks if tracker is not None else 0
         self._positions = np.full((max(m, 1), 3), np.nan)
+        self.proposals = proposals
+        self.proposal_every = max(1, int(proposal_every))
+        self.proposal_score = float(proposal_score)
+        self._grid_depth = grid_depth if grid_depth is not None else (lambda frame, step: frame.depth[::step, ::step])
+        self._box_depth = box_depth
+        self.wrist = wrist
+        self.runs = 0
+        self.proposed = 0  # proposals reported (before the estimator)
+        self.last_proposals: list[Proposal] = []
 
     def defer_jit(self, jit_ready: Callable[[], bool]) -> None:
         """Use the numpy reference from now on until ``jit_ready()`` says True (a cold start
@@ -113,6 +137,8 @@ class DetectorPath:
         if self.zoom is not None:
             self.zoom.seen(self.time_of(frame), dets)
         self.last_detections = dets
+        self.runs += 1
+        props = self._propose(frame, dets) if self.proposals is not None else []
         jit = self.uses_jit()
         if not jit:
             self.reference_frames += 1
@@ -121,19 +147,48 @@ class DetectorPath:
         if track and len(dets) > self._positions.shape[0]:
             self._positions = np.full((len(dets), 3), np.nan)
         for k, det in enumerate(dets):
-            if jit:
-                est = self.estimator.estimate(frame.depth, frame.intrinsics, det.box)
-                found = None if est is None else (est.position.copy(), est.size.copy())
-            else:
-                ref = self.estimator.estimate_reference(frame.depth, frame.intrinsics, det.box)
-                found = None if ref is None else (np.array(ref[0], float), np.array(ref[1], float))
+            found = self._estimate(frame, det.box, jit)
             if track:
                 self._positions[k] = found[0] if found is not None else np.nan
             if found is not None:
                 out.append(FoundObject(det.class_name, found[0], found[1], tuple(det.box), float(det.score)))
         if self.tracker is not None:
             self.tracker.update(dets, self.time_of(frame), self._positions[: len(dets)])
+        for p in props:
+            est = self._estimate(frame, p.box, jit)
+            if est is not None:
+                out.append(FoundObject(PROPOSAL_CLASS, est[0], est[1], p.box, self.proposal_score))
         return out
+
+    def _estimate(self, frame: Any, box: tuple[float, float, float, float], jit: bool) -> tuple[np.ndarray, np.ndarray] | None:
+        if jit:
+            est = self.estimator.estimate(frame.depth, frame.intrinsics, box)
+            return None if est is None else (est.position.copy(), est.size.copy())
+        ref = self.estimator.estimate_reference(frame.depth, frame.intrinsics, box)
+        return None if ref is None else (np.array(ref[0], float), np.array(ref[1], float))
+
+    def _propose(self, frame: Any, dets: Sequence[Any]) -> list[Proposal]:
+        """This run's depth proposals (every ``proposal_every``-th run), their depth
+        rendered where the frame needs it (``box_depth``)."""
+        prop = self.proposals
+        if prop is None or (self.runs - 1) % self.proposal_every != 0:
+            return []
+        grid = self._grid_depth(frame, prop.step)
+        if grid is None:
+            return []
+        wrist = self.wrist() if self.wrist is not None else None
+        found = prop.propose(grid, frame.intrinsics, [d.box for d in dets], wrist)
+        self.last_proposals = found
+        self.proposed += len(found)
+        if found and self._box_depth is not None:
+            self._box_depth(frame, [p.box for p in found])
+        return found
+
+
+def proposal_settings(models_cfg: Any) -> dict[str, Any]:
+    """``DetectorPath`` keyword arguments of the depth proposals from ``[models]``."""
+    return {"proposals": DepthProposer.from_config(models_cfg), "proposal_every": int(models_cfg.proposal_every),
+            "proposal_score": float(models_cfg.proposal_score)}
 
 
 def _frame_hw(frame: Any) -> tuple[int, int]:

@@ -84,7 +84,7 @@ class HardwareRig(Rig):
     def open(self) -> None:
         from rt.camera.open import open_camera
         from rt.perception.detector import Detector
-        from rt.perception.detector_path import DetectorPath
+        from rt.perception.detector_path import DetectorPath, proposal_settings
         from rt.perception.detector_zoom import ZoomSchedule
         from rt.perception.objects import ObjectEstimator
         from rt.rigs.hand_link import HandLink
@@ -118,7 +118,7 @@ class HardwareRig(Rig):
             raise made["error"]
         self.detector = made["detector"]
         self.path = DetectorPath(self.detector, ObjectEstimator(), tracker=_tracker(self.cfg),
-                                 zoom=ZoomSchedule.from_config(self.cfg.models))
+                                 zoom=ZoomSchedule.from_config(self.cfg.models), **proposal_settings(self.cfg.models))
         self.camera.open()
 
     def describe(self) -> RigInfo:

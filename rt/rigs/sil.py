@@ -90,7 +90,7 @@ class SilRig(Rig):
     def __init__(self, cfg: Any, *, fast: bool, rate_hz: int, seed: int, layout: str | None = None,
                  hand_port: str | None = None) -> None:
         from calib.angle_map import AngleMap
-        from rt.perception.detector_path import DetectorPath
+        from rt.perception.detector_path import DetectorPath, proposal_settings
         from rt.perception.detector_zoom import ZoomSchedule
         from rt.perception.objects import ObjectEstimator
         from rt.sim.camera import SimCamera
@@ -119,7 +119,8 @@ class SilRig(Rig):
         self.sim_detector = SimDetector.from_config(self.world, cfg)
         # the detector stage's boxes -> the real object estimator on the rendered depth
         self.path = DetectorPath(self._sim_detections, ObjectEstimator(), tracker=_tracker(cfg),
-                                 zoom=ZoomSchedule.from_config(cfg.models))
+                                 zoom=ZoomSchedule.from_config(cfg.models), **proposal_settings(cfg.models),
+                                 grid_depth=self._grid_depth, box_depth=self._box_depth)
         # [sim] render: "roi" renders only what the pipeline reads (lockstep only: the detector
         # runs on the frame just rendered); a listener that reads whole frames needs "full"
         self.render_setting = str(getattr(cfg.sim, "render", "auto"))
@@ -214,6 +215,14 @@ class SilRig(Rig):
                 self.world.render_depth(frame, [d.box for d in dets],
                                         grow=max(0.5, float(self.path.estimator.plane_margin)))
             return dets
+
+    def _grid_depth(self, frame: Frame, step: int) -> np.ndarray | None:
+        with self.lock:  # the depth proposals' coarse grid ("roi" render: cast here)
+            return self.world.render_grid(frame, step)
+
+    def _box_depth(self, frame: Frame, boxes: list) -> None:
+        with self.lock:  # "roi" render: the depth the proposals' estimates read
+            self.world.render_depth(frame, boxes, grow=max(0.5, float(self.path.estimator.plane_margin)))
 
     def detect(self, frame: Frame) -> list[FoundObject]:
         return self.path(frame)

@@ -158,6 +158,10 @@ class Pipeline:
         self.fb = HandFeedback()
         self.wrist = np.zeros(3)
         self.wrist_ok = False
+        self.wrist_cam = np.full(3, np.nan)  # the marker's last wrist, camera frame (the depth proposals' hand rule)
+        path = getattr(rig, "path", None)
+        if path is not None and hasattr(path, "wrist"):
+            path.wrist = self._wrist_for_proposals
         # the trial's wrist path, fed to the estimator through it (intent.replay_late_objects): 60 s at 90 Hz
         self.replay_late = bool(cfg.intent.replay_late_objects)
         self.wrist_path = WristPath(self.intent, capacity=5400)
@@ -419,9 +423,16 @@ class Pipeline:
         if w is None or not self.tframe.wrist(w, self.wrist):  # into the tracking frame
             self.wrist_ok = False
             return
+        self.wrist_cam[:] = w
         self.wrist_ok = True
         if self.trials.phase == "reach":
             self.trials.wrist_seen(self.wrist, self.frame_ns)
+
+    def _wrist_for_proposals(self) -> np.ndarray | None:
+        """The wrist where the marker was last seen (camera frame) for the detector path's
+        depth proposals (the detector thread: a copy; NaN before the first sighting: no
+        hand rule)."""
+        return self.wrist_cam.copy()
 
     def _st_intent(self, ctx: Any) -> None:
         if self.have_frame and self.wrist_ok and self.trials.phase == "reach":

@@ -129,16 +129,24 @@ def table_starts(offs: np.ndarray, n_pix: int, table_len: int = NOISE_TABLE) -> 
 @kernel
 def sensor_kernel(zbuf, depth_out, color, gauss, unif, cnoise, starts, k, min_z, max_z, depth_scale,
                   p_base, p_edge, edge_rel, p_border, border_px, add_color,
-                  x0=0, y0=0, x1=-1, y1=-1):  # pragma: no cover - numba
+                  x0=0, y0=0, x1=-1, y1=-1, step=1, full_w=-1, full_h=-1):  # pragma: no cover - numba
     """zbuf (float32 z, inf = no return) -> uint16 depth with noise and drops; add the
     integer colour noise table ``cnoise`` to ``color`` in place when ``add_color``.
     Pixel p reads gauss[starts[0] + p], unif[starts[1] + p], colour channel value j
     (flat index) cnoise[starts[2] + j] (``table_starts``), so a pixel's output does not
     depend on the region it is computed in. Region: x0 <= u < x1, y0 <= v < y1 (x1 / y1
     = -1: the whole width / height); the depth-step rule reads ``zbuf`` one pixel around
-    it, which must hold the frame's z there."""
+    it, which must hold the frame's z there.
+
+    ``step`` > 1: ``zbuf`` is a coarse grid, its pixel (u, v) the image's pixel (u step,
+    v step) of a ``full_w`` x ``full_h`` image (``SimWorld.render_grid``): the noise, drop
+    and border rules read that pixel's entries, so a grid pixel equals the full render's
+    except where the depth-step rule differs: it reads the grid's neighbours, ``step`` px
+    away, against a threshold ``step`` times larger. Colour is not written with ``step`` > 1."""
     h = zbuf.shape[0]
     w = zbuf.shape[1]
+    fw = w if full_w < 0 else full_w
+    fh = h if full_h < 0 else full_h
     inv_scale = 1.0 / depth_scale
     p_top = max(p_base, max(p_edge, p_border))
     g0 = starts[0]
@@ -148,8 +156,10 @@ def sensor_kernel(zbuf, depth_out, color, gauss, unif, cnoise, starts, k, min_z,
     rx1 = w if x1 < 0 else min(x1, w)
     ry1 = h if y1 < 0 else min(y1, h)
     for v in range(ry0, ry1):
+        vf = v * step
         for u in range(rx0, rx1):
-            pix = v * w + u
+            uf = u * step
+            pix = vf * fw + uf
             z = zbuf[v, u]
             out = 0
             if z >= min_z and z <= max_z:
@@ -157,10 +167,10 @@ def sensor_kernel(zbuf, depth_out, color, gauss, unif, cnoise, starts, k, min_z,
                 keep = x >= p_top
                 if not keep and x >= p_base:  # only here do the border / edge rules matter
                     p = p_base
-                    if u < border_px or v < border_px or u >= w - border_px or v >= h - border_px:
+                    if uf < border_px or vf < border_px or uf >= fw - border_px or vf >= fh - border_px:
                         p = max(p, p_border)
                     if x < p_edge and p < p_edge:
-                        thr = edge_rel * z
+                        thr = edge_rel * z * step  # the grid's neighbours are ``step`` px away
                         if (u > 0 and abs(zbuf[v, u - 1] - z) > thr) or (u < w - 1 and abs(zbuf[v, u + 1] - z) > thr) \
                                 or (v > 0 and abs(zbuf[v - 1, u] - z) > thr) or (v < h - 1 and abs(zbuf[v + 1, u] - z) > thr):
                             p = p_edge
@@ -171,7 +181,7 @@ def sensor_kernel(zbuf, depth_out, color, gauss, unif, cnoise, starts, k, min_z,
                     if q > 0 and q < 65536:
                         out = q
             depth_out[v, u] = out
-    if add_color and rx1 > rx0 and ry1 > ry0:
+    if add_color and step == 1 and rx1 > rx0 and ry1 > ry0:
         flat = color.reshape(-1)
         c0 = starts[2]
         if rx0 == 0 and rx1 == w:  # whole rows: one contiguous span of ``flat``

@@ -201,7 +201,10 @@ class SimWorld:
         self._frame_key: tuple[int, int] = (-1, -1)  # (trial serial, frame index) of the last render
         self._stats_done = False
         self._starts = np.zeros(3, dtype=np.int64)
-        self.render_counts = {"frames": 0, "pixels": 0, "stats_pixels": 0, "depth_pixels": 0, "stale_depth_reads": 0}
+        self.render_counts = {"frames": 0, "pixels": 0, "stats_pixels": 0, "depth_pixels": 0, "stale_depth_reads": 0,
+                              "grid_pixels": 0}
+        self._grid_renderers: dict[int, SceneRenderer] = {}  # render_grid's coarse renderers, by step
+        self._grid_depth: dict[int, np.ndarray] = {}
         self._wrist_memo: tuple[tuple[int, float], WristPose] | None = None
         self._arm_key: np.ndarray | None = None  # the arm pose whose primitives the renderer holds
         self._arm_serial = -1
@@ -427,7 +430,7 @@ class SimWorld:
         sensor_kernel(r.zbuf, self.depth, r.color, self.noise.gauss, self.noise.unif, self.noise.color_noise(s.color_sigma),
                       self._starts, s.depth_k_per_m, s.min_z_m, s.max_z_m, self.intrinsics.depth_scale,
                       s.drop_base, s.drop_edge, s.edge_step_rel, s.drop_border, s.border_px, bool(color),
-                      int(x0), int(y0), int(x1), int(y1))
+                      int(x0), int(y0), int(x1), int(y1), 1, -1, -1)  # every argument: one compiled signature
 
     def _render_rect(self, rect: tuple[int, int, int, int], color: bool) -> None:
         """Depth (and with ``color`` the colour) of the pixels of ``rect`` (clipped), as the
@@ -505,6 +508,47 @@ class SimWorld:
             done += max(x1 - x0, 0) * max(y1 - y0, 0)
         self.render_counts["depth_pixels"] += done
         return done
+
+    def render_grid(self, frame, step: int) -> np.ndarray | None:  # noqa: ANN001 - rt.camera.base.Frame
+        """The depth of every ``step``-th pixel of ``frame`` from (0, 0) (uint16 [ceil(H /
+        step), ceil(W / step)], the shape of ``frame.depth[::step, ::step]``): what the
+        depth proposals read (``rt.perception.depth_proposals``). For the last render, in
+        either render mode, a coarse renderer casts the image's grid pixels with their own
+        noise and drop draws: each equals the full render's pixel except where the
+        depth-step drop rule differs (it reads the grid's neighbours; docs/sim.md), and
+        both modes give the same grid. An older frame (a real-time SIL's detector thread
+        reads frames the camera has moved past): "full" mode takes that view of the
+        frame's own depth; "roi" cannot, and returns None (counted in ``render_counts
+        ["stale_depth_reads"]``). The coarse grid is the world's buffer, valid until the
+        next call."""
+        step = int(step)
+        if not self._current(frame.index):
+            if self.render_mode == "full":
+                return frame.depth[::step, ::step]
+            self.render_counts["stale_depth_reads"] += 1
+            return None
+        g = self._grid_renderers.get(step)
+        intr = self.intrinsics
+        if g is None:
+            gw, gh = -(-intr.width // step), -(-intr.height // step)
+            r = self._renderer
+            g = SceneRenderer(gw, gh, intr.fx / step, intr.fy / step, intr.ppx / step, intr.ppy / step, r.env,
+                              r.env_bgr)
+            g.world = r.world  # the same primitives (shared: set once per trial, the arm per frame)
+            self._grid_renderers[step] = g
+            self._grid_depth[step] = np.zeros((gh, gw), dtype=np.uint16)
+        g.n_static, g.n = self._renderer.n_static, self._renderer.n
+        pose = self.camera_pose_at(self.last_render[0])
+        g.begin(np.ascontiguousarray(pose.rot_cw), pose.t_cw, np.ascontiguousarray(pose.rot_wc), pose.pos)
+        g.render_region(0, 0, g.width, g.height, 0)
+        out = self._grid_depth[step]
+        s = self.sensor
+        sensor_kernel(g.zbuf, out, g.color, self.noise.gauss, self.noise.unif, self.noise.color_noise(s.color_sigma),
+                      self._starts, s.depth_k_per_m, s.min_z_m, s.max_z_m, intr.depth_scale,
+                      s.drop_base, s.drop_edge, s.edge_step_rel, s.drop_border, s.border_px, False,
+                      0, 0, g.width, g.height, step, intr.width, intr.height)
+        self.render_counts["grid_pixels"] += out.size
+        return out
 
     def visibility(self, frame_index: int) -> np.ndarray | None:
         """Per-object visibility of the render of ``frame_index`` in the current trial, or
