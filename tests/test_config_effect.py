@@ -192,6 +192,9 @@ def test_a_sim_config_changes_the_session_that_run_builds(tmp_path):
     assert t["outcome"] == "no_objects" and r["detector"]["runs"] > 0
     t = reports[True]["trials"][0]
     assert t["outcome"] == "grasp_done" and t["success"] and t["intent_correct"], t
+    assert r["detector"]["depth_proposals"] is None
+    dp = reports[True]["detector"]["depth_proposals"]
+    assert dp["proposed"] >= 1 and dp["every"] == 4 and 0 < dp["runs"] <= reports[True]["detector"]["runs"] // 4 + 1
 
 
 # ---------------------------------------------------------------------------- the pipeline

@@ -20,6 +20,7 @@ ORDER = [
     ("bench_models.py", []),
     ("bench_tracker.py", []),
     ("bench_zoom.py", []),
+    ("bench_proposals.py", []),
     ("bench_detector_coldstart.py", ["--repeats", "1"]),
     ("bench_hand.py", []),
     ("bench_kernels.py", []),

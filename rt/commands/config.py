@@ -25,7 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                            description="Print every key with its default as commented TOML (a config file to "
                            "edit). --paper: the paper's methods in place of this project's defaults where they "
                            "differ (intent.method mtr-gie, no pre-shape or lead, the direct "
-                           "handover, one-speed closing, per-DOF force locks), each marked with its default.")
+                           "handover, one-speed closing, per-DOF force locks, whole-frame detection without "
+                           "depth proposals), each marked with its default.")
     show.add_argument("--paper", action="store_true", help="the paper's methods (to reproduce its results)")
     show.set_defaults(func=_show)
 

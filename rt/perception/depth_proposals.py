@@ -29,7 +29,7 @@ exactly as on a detection box, and reports the object under the class ``"object"
 with a low score: the gesture library maps it by size (``[library] unknown_class``),
 and a later detection of the same object names it (``rt.session.trial.ObjectIds``).
 The paper has no such step (``[models] depth_proposals = false`` is the paper's).
-Costs ~1-3 ms a run in numpy on this class of machine (``tools/bench_proposals.py``).
+Costs p50 3.7 ms, p99 5.8 ms a run in numpy on this 2-core VM (``tools/bench_proposals.py``).
 """
 
 from __future__ import annotations

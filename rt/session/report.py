@@ -59,6 +59,14 @@ def startup_figures(pipe: Pipeline | None, proc_start: float | None, boot0: floa
     return startup
 
 
+def _proposal_counts(path: Any) -> dict[str, Any] | None:
+    """report.json ``detector.depth_proposals``: None when they are off."""
+    prop = getattr(path, "proposals", None)
+    if prop is None:
+        return None
+    return {"runs": prop.runs, "proposed": path.proposed, "every": path.proposal_every, "dropped": dict(prop.dropped)}
+
+
 def host_frame_ms(pipe: Pipeline) -> np.ndarray:
     """Host compute time per frame (ms, perf_counter: the sum of its stages' wall times):
     what a frame cost on this machine, whatever clock the loop ran on."""
@@ -141,6 +149,7 @@ def build_report(session: Session, pipe: Pipeline | None, jitter: dict, selftest
         "cost_ms": percentiles(det.cost_ms()),
         "cpu_ms": percentiles(det.cpu_ms()),  # the detector thread's CPU time per run
         "thread_init": det.thread_init_result,
+        "depth_proposals": _proposal_counts(getattr(rig, "path", None)),
     }
     opts = session.opts
     notes = list(info.notes)
