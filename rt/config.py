@@ -291,6 +291,11 @@ SCHEMA: dict[str, dict[str, Key]] = {
         "approach_zone_deg": Key(list, [4.0, 4.0, 4.0, 4.0, 4.0, 0.0], "per DOF: the fast stage ends this far "
                                  "before the committed gesture's final angle (deg; 0 = this DOF never slows)",
                                  _vec(6, 0.0, 90.0)),
+        "unknown_approach_zone_deg": Key(list, [0.0, 0.0, 0.0, 0.0, 0.0, 0.0], "per DOF: the zone for a target "
+                                         "whose class has no library entry (a depth proposal 'object', an entry "
+                                         "matched by size, the default power grasp), whose borrowed gesture does not "
+                                         "know where contact comes; the larger of this and approach_zone_deg is used "
+                                         "(deg; zeros = approach_zone_deg alone)", _vec(6, 0.0, 90.0)),
         "approach_settle_s": Key(NUM, 0.1, "the command waits at the zone boundary this long after the slow speed "
                                  "was requested (the firmware acts ~60 ms late) (s)", _range(0.0, 2.0)),
         "approach_extra_s": Key(NUM, 2.0, "two-stage closing: tightening may last this much longer than "

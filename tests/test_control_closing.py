@@ -85,8 +85,9 @@ def test_grip_force_stats_and_force_limits():
     f[:, 2] = [0, 1, 4.1, 4.2, 4.0]
     f[:, 4] = [0, 0, 3.0, 9.0, 9.0]  # not locked: ignored
     s = grip_force_stats(f, np.array([0, 0, 1, 1, 0, 0], bool), 4.0)
-    assert s == {"peak_force_n": 4.2, "force_overshoot_pct": 5.0}
-    assert grip_force_stats(f, np.zeros(6, bool), 4.0) == {"peak_force_n": None, "force_overshoot_pct": None}
+    assert s == {"peak_force_n": 4.2, "force_overshoot_pct": 5.0, "peak_force_n_per_dof": [None, None, 4.2, 0.0, None, None]}
+    assert grip_force_stats(f, np.zeros(6, bool), 4.0) == {"peak_force_n": None, "force_overshoot_pct": None,
+                                                         "peak_force_n_per_dof": [None] * 6}
     assert grip_force_stats(np.zeros((0, 6)), np.ones(6, bool), 4.0)["peak_force_n"] is None
     with pytest.raises(ValueError):
         grip_force_stats(f[:, :5], np.ones(6, bool), 4.0)

@@ -452,3 +452,20 @@ def test_no_reversal_handover_holds_a_dof_closed_past_f_until_f_gets_there():
     # once F(D) has passed the held angle the command is F(D) again
     late = held[-1]
     np.testing.assert_allclose(late[2], f.evaluate(late[4]), atol=1e-9)
+
+
+def test_a_target_the_library_does_not_know_gets_the_unknown_zone():
+    """``unknown_approach_zone_deg``: a class with no entry (a depth proposal "object")
+    slows that much before the borrowed gesture's end; a known class keeps approach_zone_deg."""
+    zones = {}
+    for cls in ("cup", "object"):
+        ctrl = GraspController(cfg(unknown_approach_zone_deg=[10, 10, 10, 10, 10, 0]), library(), AngleMap.load())
+        ctrl.reset([SceneObject("o0", cls, (0.0, 0.4, 0.7), (0.08, 0.08, 0.1))])
+        cmd = ctrl.step(0.0, (0, 0.4, 0.3), 0.0, committed("o0"), None)
+        assert cmd.state == "GRASPING"
+        zones[cls] = np.degrees(ctrl.closing.zone_now)
+    assert np.allclose(zones["cup"], [4, 4, 4, 4, 4, 0]) and np.allclose(zones["object"], [10, 10, 10, 10, 10, 0])
+    ctrl = GraspController(cfg(), library(), AngleMap.load())  # the default: the unknown zone adds nothing
+    ctrl.reset([SceneObject("o0", "object", (0.0, 0.4, 0.7), (0.08, 0.08, 0.1))])
+    ctrl.step(0.0, (0, 0.4, 0.3), 0.0, committed("o0"), None)
+    assert np.allclose(np.degrees(ctrl.closing.zone_now), [4, 4, 4, 4, 4, 0])

@@ -144,3 +144,13 @@ def test_the_detector_path_estimates_a_proposal_like_a_detection() -> None:
     assert len(path(frame)) == 1 and path.proposed == 2
     blind = DetectorPath(_Blind())
     assert blind(frame) == [] and blind.proposals is None
+
+
+def test_proposals_stop_when_the_pipeline_no_longer_wants_them() -> None:
+    frame = Frame(0, 0.0, np.zeros((480, 640, 3), np.uint8), _depth([CUP]), INTR)
+    path = DetectorPath(_Blind(), proposals=DepthProposer(), proposal_every=1)
+    wanted = [True]
+    path.proposals_wanted = lambda: wanted[0]
+    assert len(path(frame)) == 1
+    wanted[0] = False  # committed: the proposals could not change the decision any more
+    assert path(frame) == [] and path.proposals.runs == 1

@@ -10,7 +10,8 @@ its parts (frame -> post, bus wait, the write transaction, p99), the age of the 
 the hand's command (mean / p99), and commands written / dropped as stale / superseded.
 
 Configurations: ``default``; ``no-supersede`` (``hand.supersede_late_commands = false``);
-``ideal-hand`` (``[sim] hand_model = "ideal"``: replies after the wire time only).
+``ideal-hand`` (``[sim] hand_model = "ideal"``: replies after the wire time only);
+``no-proposals`` (``[models] depth_proposals = false``: what the depth proposals cost the loop).
 
 Figures are MEASURED on this machine (real clock); on a shared machine they are noisy: say so.
 Usage: ``python tools/bench_realpath.py [--runs 3] [--frames 900] [--recording DIR] [--json OUT]``.
@@ -34,6 +35,7 @@ CONFIGS = {
     "default": "",
     "no-supersede": "[hand]\nsupersede_late_commands = false\n",
     "ideal-hand": '[sim]\nhand_model = "ideal"\n',
+    "no-proposals": "[models]\ndepth_proposals = false\n",
 }
 
 

@@ -15,7 +15,7 @@ REPORT_KEYS_HELP = (
     "host{cpu_model, cores, ...}, notes[], trials[{index, object, intended, decided, success, success_reason, "
     "intent_correct, outcome, duration_s, r2, rmse_deg, r2_per_dof, rmse_deg_per_dof, decision_doc, decision_time_s, spacing_m, "
     "layout, objects, frames, grasp_samples, locked_dofs, r2_to_contact, rmse_deg_to_contact, r2_per_dof_to_contact, r2_eq10, "
-    "grasp_after_reach_s, peak_force_n, force_overshoot_pct, grip_target_n, trial_time_s}], trials_not_held, logs{trials, events, write_errors, events_not_written}, summary{trials, successes, "
+    "grasp_after_reach_s, peak_force_n, force_overshoot_pct, peak_force_n_per_dof, grip_target_n, trial_time_s}], trials_not_held, logs{trials, events, write_errors, events_not_written}, summary{trials, successes, "
     "success_rate, intent_accuracy, r2_mean, r2_median, r2_to_contact_median, rmse_deg_mean, duration_s_mean, "
     "duration_s_std}, latency{clock, rate_hz, budget_ms, "
     "simulated_clock, frames, deadline_misses, skipped_slots, late_starts, p50_ms, p95_ms, p99_ms, max_ms, "

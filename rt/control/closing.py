@@ -40,6 +40,7 @@ class TwoStageClosing:
         self.fast = int(fast_speed)
         self.slow = min(int(slow_speed), self.fast)
         self.zone = np.asarray(zone_rad, dtype=np.float64).reshape(6).copy()
+        self.zone_now = self.zone.copy()  # the armed target's zone
         self.settle_s = float(settle_s)
         self.contact_force_n = float(contact_force_n)
         self.enabled = bool(enabled)
@@ -64,14 +65,16 @@ class TwoStageClosing:
         self._stage[:] = FAST
         self.speeds_raw[:] = self.fast
 
-    def arm(self, final_rad: np.ndarray) -> None:
-        """A target was committed: the fast stage ends ``zone`` before its final angles."""
+    def arm(self, final_rad: np.ndarray, zone_rad: np.ndarray | None = None) -> None:
+        """A target was committed: the fast stage ends ``zone`` (or ``zone_rad``, this
+        target's: a gesture borrowed from another object) before its final angles."""
         self.reset()
         if not self.enabled:
             return
         lim = self.limits
+        self.zone_now[:] = self.zone if zone_rad is None else zone_rad
         for j in range(6):
-            b = final_rad[j] - lim.close_sign[j] * self.zone[j]
+            b = final_rad[j] - lim.close_sign[j] * self.zone_now[j]
             self.boundary[j] = min(max(b, lim.lo_rad[j]), lim.hi_rad[j])
         self._armed = True
 
@@ -84,7 +87,7 @@ class TwoStageClosing:
             return
         sign = self.limits.close_sign
         for j in range(6):
-            if self.zone[j] <= 0.0:
+            if self.zone_now[j] <= 0.0:
                 self.speeds_raw[j] = self.fast
                 continue
             b = self.boundary[j]

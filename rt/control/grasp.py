@@ -147,6 +147,9 @@ class GraspController:
         self.closing = TwoStageClosing(self.limits, int(hand_speed), int(c.approach_speed),
                                        deg_vec(c.approach_zone_deg), float(c.approach_settle_s),
                                        float(c.contact_force_n), enabled=bool(c.two_stage_closing))
+        # a target whose class the library does not know (an entry by size, or the default
+        # power grasp): its contact angles are a guess, so the slow stage starts earlier
+        self.unknown_zone = deg_vec(c.unknown_approach_zone_deg)
         # the FORCE_SET to write at start (before any target: the default grip target's)
         self.force_limits_raw = self.grip.force_set_raw.copy() if self._force_set_dynamic else None
         # anticipation (rt.control.anticipation): pre-shaping before the commit, F(D) ahead by lead_s
@@ -400,7 +403,9 @@ class GraspController:
         self.grip.start(obj.class_name)
         self._d_ref = math.inf
         self._d_ref_t = now
-        self.closing.arm(self.limits.clip_into(self.function.evaluate(self.function.d_min), self._final))
+        borrowed = res.candidates == 0  # no entry of this class: a size match or the default
+        self.closing.arm(self.limits.clip_into(self.function.evaluate(self.function.d_min), self._final),
+                         np.maximum(self.closing.zone, self.unknown_zone) if borrowed else None)
         self._arm_handover()
         self._enter(events, now, State.GRASPING, target=committed, class_name=obj.class_name,
                     entry=res.entry.class_name, grip_target_n=round(self.grip.target_n, 3))

@@ -99,7 +99,8 @@ def force_limits_raw(angle_map: Any, target_n: float | np.ndarray) -> np.ndarray
 
 
 def grip_force_stats(forces_n: np.ndarray, locked: np.ndarray, target_n: float) -> dict[str, float | None]:
-    """``{"peak_force_n", "force_overshoot_pct"}`` of one trial.
+    """``{"peak_force_n", "force_overshoot_pct", "peak_force_n_per_dof"}`` of one trial
+    (``peak_force_n_per_dof``: [6], each locked DOF's own peak, None for the others).
 
     forces_n   force read-back of the trial, N, shape [T, 6] (T >= 0; NaN rows ignored)
     locked     bool [6]: the DOFs the controller locked on the object (at grasp_done)
@@ -116,6 +117,12 @@ def grip_force_stats(forces_n: np.ndarray, locked: np.ndarray, target_n: float) 
         raise ValueError(f"target_n must be a positive number of newtons, got {target_n}")
     sel = f[:, m]
     if sel.size == 0 or not np.any(np.isfinite(sel)):
-        return {"peak_force_n": None, "force_overshoot_pct": None}
+        return {"peak_force_n": None, "force_overshoot_pct": None, "peak_force_n_per_dof": [None] * 6}
     peak = float(np.nanmax(sel))
-    return {"peak_force_n": round(peak, 3), "force_overshoot_pct": round((peak - target_n) / target_n * 100.0, 2)}
+    per_dof: list[float | None] = [None] * 6
+    for j in np.flatnonzero(m):
+        col = f[:, j]
+        if np.any(np.isfinite(col)):
+            per_dof[int(j)] = round(float(np.nanmax(col)), 3)
+    return {"peak_force_n": round(peak, 3), "force_overshoot_pct": round((peak - target_n) / target_n * 100.0, 2),
+            "peak_force_n_per_dof": per_dof}

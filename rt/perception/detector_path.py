@@ -29,6 +29,8 @@ the SIL renders it), away from the wrist (``wrist()``: camera frame, or None) an
 this run's detection boxes. Each proposal is estimated like a detection box (the SIL
 renders its depth first: ``box_depth(frame, boxes)``) and reported under the class
 ``"object"`` with the score ``proposal_score``. Proposals do not feed the box tracker.
+``proposals_wanted()`` (the pipeline sets it: until the trial's commit) skips the runs that
+could no longer change the decision.
 """
 
 from __future__ import annotations
@@ -101,6 +103,8 @@ class DetectorPath:
         self._grid_depth = grid_depth if grid_depth is not None else (lambda frame, step: frame.depth[::step, ::step])
         self._box_depth = box_depth
         self.wrist = wrist
+        # whether proposals are worth a run now (the pipeline: until the commit); None = always
+        self.proposals_wanted: Callable[[], bool] | None = None
         self.runs = 0
         self.proposed = 0  # proposals reported (before the estimator)
         self.last_proposals: list[Proposal] = []
@@ -172,6 +176,8 @@ class DetectorPath:
         rendered where the frame needs it (``box_depth``)."""
         prop = self.proposals
         if prop is None or (self.runs - 1) % self.proposal_every != 0:
+            return []
+        if self.proposals_wanted is not None and not self.proposals_wanted():
             return []
         grid = self._grid_depth(frame, prop.step)
         if grid is None:

@@ -162,6 +162,7 @@ class Pipeline:
         path = getattr(rig, "path", None)
         if path is not None and hasattr(path, "wrist"):
             path.wrist = self._wrist_for_proposals
+            path.proposals_wanted = self._proposals_wanted
         # the trial's wrist path, fed to the estimator through it (intent.replay_late_objects): 60 s at 90 Hz
         self.replay_late = bool(cfg.intent.replay_late_objects)
         self.wrist_path = WristPath(self.intent, capacity=5400)
@@ -433,6 +434,15 @@ class Pipeline:
         depth proposals (the detector thread: a copy; NaN before the first sighting: no
         hand rule)."""
         return self.wrist_cam.copy()
+
+    def _proposals_wanted(self) -> bool:
+        """Depth proposals only matter while the intended object is still open: waiting for
+        objects, or reaching before the commit (the detector thread asks; after the commit
+        they would only cost the loop's machine CPU)."""
+        if self.trials.phase not in ("wait_objects", "reach"):
+            return False
+        est = self.est
+        return est is None or getattr(est, "committed", None) is None
 
     def _st_intent(self, ctx: Any) -> None:
         if self.have_frame and self.wrist_ok and self.trials.phase == "reach":

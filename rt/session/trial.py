@@ -65,6 +65,7 @@ class TrialRecord:
     # grip force read back over the trial, over the DOFs locked on the object (null: none locked)
     peak_force_n: float | None = None
     force_overshoot_pct: float | None = None  # (peak - grip_target_n) / grip_target_n x 100
+    peak_force_n_per_dof: list[float | None] = field(default_factory=lambda: [None] * 6)  # locked DOFs' own peaks
     grip_target_n: float | None = None  # the grasp's grip target (control.grip_force_by_class or force_threshold_n)
     t_start_ns: int = 0
     t_end_ns: int = 0
@@ -477,6 +478,7 @@ class TrialFlow:
             target = tr.grip_target_n if tr.grip_target_n is not None else float(p.cfg.control.force_threshold_n)
             g = grip_force_stats(forces[ts <= tr.t_end_ns], locked, target)
             tr.peak_force_n, tr.force_overshoot_pct = g["peak_force_n"], g["force_overshoot_pct"]
+            tr.peak_force_n_per_dof = g["peak_force_n_per_dof"]
         if self._commit_frame_t is not None and n:
             tr.decision_time_s = round(self._commit_frame_t - t.t_s[0], 4)
             # DoC at the decision (paper eq. 16), from the rig's ground truth where it has one
