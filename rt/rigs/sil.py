@@ -211,9 +211,8 @@ class SilRig(Rig):
     def _sim_detections(self, frame: Frame, window: tuple[int, int, int, int] | None = None) -> list:
         with self.lock:
             dets = self.sim_detector.detect_frame(frame, window)
-            if dets:  # "roi" render: the depth the estimates read (no-op in "full")
-                self.world.render_depth(frame, [d.box for d in dets],
-                                        grow=max(0.5, float(self.path.estimator.plane_margin)))
+            if dets:
+                self._box_depth(frame, [d.box for d in dets])
             return dets
 
     def _grid_depth(self, frame: Frame, step: int) -> np.ndarray | None:
@@ -221,7 +220,7 @@ class SilRig(Rig):
             return self.world.render_grid(frame, step)
 
     def _box_depth(self, frame: Frame, boxes: list) -> None:
-        with self.lock:  # "roi" render: the depth the proposals' estimates read
+        with self.lock:  # "roi" render: the depth the estimates of these boxes read (no-op in "full")
             self.world.render_depth(frame, boxes, grow=max(0.5, float(self.path.estimator.plane_margin)))
 
     def detect(self, frame: Frame) -> list[FoundObject]:

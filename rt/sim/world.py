@@ -425,12 +425,17 @@ class SimWorld:
 
     # ------------------------------------------------------------------ "roi" render mode
 
-    def _sensor(self, x0: int, y0: int, x1: int, y1: int, color: bool) -> None:
-        s, r = self.sensor, self._renderer
-        sensor_kernel(r.zbuf, self.depth, r.color, self.noise.gauss, self.noise.unif, self.noise.color_noise(s.color_sigma),
-                      self._starts, s.depth_k_per_m, s.min_z_m, s.max_z_m, self.intrinsics.depth_scale,
-                      s.drop_base, s.drop_edge, s.edge_step_rel, s.drop_border, s.border_px, bool(color),
-                      int(x0), int(y0), int(x1), int(y1), 1, -1, -1)  # every argument: one compiled signature
+    def _sensor(self, x0: int, y0: int, x1: int, y1: int, color: bool, renderer: SceneRenderer | None = None,
+                out: np.ndarray | None = None, step: int = 1) -> None:
+        """The D455 model over a region of ``renderer``'s z (default: the image's renderer,
+        into the world's depth); ``step`` > 1: a coarse renderer of the image's grid pixels."""
+        s, r = self.sensor, renderer if renderer is not None else self._renderer
+        full_w, full_h = (-1, -1) if step == 1 else (self.intrinsics.width, self.intrinsics.height)
+        sensor_kernel(r.zbuf, self.depth if out is None else out, r.color, self.noise.gauss, self.noise.unif,
+                      self.noise.color_noise(s.color_sigma), self._starts, s.depth_k_per_m, s.min_z_m, s.max_z_m,
+                      self.intrinsics.depth_scale, s.drop_base, s.drop_edge, s.edge_step_rel, s.drop_border,
+                      s.border_px, bool(color), int(x0), int(y0), int(x1), int(y1), int(step), int(full_w),
+                      int(full_h))  # every argument: one compiled signature
 
     def _render_rect(self, rect: tuple[int, int, int, int], color: bool) -> None:
         """Depth (and with ``color`` the colour) of the pixels of ``rect`` (clipped), as the
@@ -542,11 +547,7 @@ class SimWorld:
         g.begin(np.ascontiguousarray(pose.rot_cw), pose.t_cw, np.ascontiguousarray(pose.rot_wc), pose.pos)
         g.render_region(0, 0, g.width, g.height, 0)
         out = self._grid_depth[step]
-        s = self.sensor
-        sensor_kernel(g.zbuf, out, g.color, self.noise.gauss, self.noise.unif, self.noise.color_noise(s.color_sigma),
-                      self._starts, s.depth_k_per_m, s.min_z_m, s.max_z_m, intr.depth_scale,
-                      s.drop_base, s.drop_edge, s.edge_step_rel, s.drop_border, s.border_px, False,
-                      0, 0, g.width, g.height, step, intr.width, intr.height)
+        self._sensor(0, 0, g.width, g.height, False, renderer=g, out=out, step=step)
         self.render_counts["grid_pixels"] += out.size
         return out
 
